@@ -1,0 +1,102 @@
+"""Command-line interface: ``afc-graph validate``, ``afc-graph bank``. ``--help`` documents every flag."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from .solver import DEFAULT_CELLS_PER_DIAMETER
+
+
+def _progress(stage: str, t: float, total: float) -> None:
+    if abs(t - round(t)) < 1e-9 and (round(t) % 5 == 0 or t >= total - 1e-9):
+        print(f"[{stage}] t* = {t:6.1f} / {total:.1f}", file=sys.stderr, flush=True)
+
+
+def _cmd_validate(args) -> int:
+    from . import validation
+    from .solver import bank as bank_mod
+
+    result, bank = validation.validate(args.resolution, t_end=args.t_end, window=args.window, device=args.device,
+                                       compile=args.compile, lattice_velocity=args.lattice_velocity,
+                                       progress=None if args.quiet else _progress)
+    if args.cache:
+        path = bank_mod.save(bank, bank_mod.bank_path(bank.config, bank.settings, args.cache_dir))
+        result["bank_path"] = str(path)
+    text = json.dumps(result)
+    print(text, flush=True)
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(text + "\n")
+    if args.out:
+        from .plots import plot_validation
+
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "validation.json").write_text(text + "\n")
+        figure = plot_validation(bank, out / "forces.png", args.reference)
+        print(f"wrote {out / 'validation.json'} and {figure}", file=sys.stderr)
+    return 0
+
+
+def _cmd_bank(args) -> int:
+    from .solver import SolverConfig
+    from .solver import bank as bank_mod
+
+    config = SolverConfig(cells_per_diameter=args.resolution)
+    path = bank_mod.bank_path(config, cache_dir=args.cache_dir)
+    bank = bank_mod.load_or_generate(config, cache_dir=args.cache_dir, device=args.device,
+                                     progress=None if args.quiet else _progress, compile=args.compile)
+    print(json.dumps({"path": str(path), "n_phases": bank.n_phases, "symmetric_cd": bank.symmetric_cd,
+                      **bank.uncontrolled}))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="afc-graph", description="Jet-controlled cylinder flow control with graphs.")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    v = sub.add_parser("validate", help="run the uncontrolled, symmetric and jet-flux validation cases",
+                       description="Run the uncontrolled case (statistics over the last --window t* of --t-end), "
+                                   "the symmetric steady case and a jet-flux measurement; print one JSON object.")
+    v.add_argument("--resolution", type=int, default=DEFAULT_CELLS_PER_DIAMETER, help="cells per diameter "
+                   f"(default {DEFAULT_CELLS_PER_DIAMETER})")
+    v.add_argument("--t-end", type=float, default=70.0, help="simulated t* of the uncontrolled run (default 70)")
+    v.add_argument("--window", type=float, default=20.0, help="statistics window at the end of the run (default 20)")
+    v.add_argument("--lattice-velocity", type=float, default=None, help="mean inflow in lattice units (default 0.05)")
+    v.add_argument("--json", help="also write the JSON object to this file")
+    v.add_argument("--out", help="directory for validation.json and the C_D/C_L figure")
+    v.add_argument("--reference", default=None, help="reference CSV (t, cd, cl) drawn in the figure")
+    v.add_argument("--cache", action="store_true", help="store the start-state bank made on the way in the cache")
+    _common(v)
+    v.set_defaults(func=_cmd_validate)
+
+    b = sub.add_parser("bank", help="generate (or load) the cached start-state bank for a resolution")
+    b.add_argument("--resolution", type=int, default=DEFAULT_CELLS_PER_DIAMETER)
+    _common(b)
+    b.set_defaults(func=_cmd_bank)
+    return p
+
+
+def _common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--device", default="cpu", help="torch device (default cpu)")
+    p.add_argument("--compile", action=argparse.BooleanOptionalAction, default=True,
+                   help="torch.compile the solver step (default on; eager fallback if unavailable)")
+    p.add_argument("--cache-dir", default=None, help="bank cache directory (default $AFC_GRAPH_CACHE or the user "
+                   "cache dir)")
+    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except (ValueError, RuntimeError) as exc:
+        print(f"afc-graph {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

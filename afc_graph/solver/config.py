@@ -1,0 +1,135 @@
+"""Solver configuration: the physical set-up of SPEC.md section 2 and its discretisation."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+#: Resolution at which the accuracy bar of docs/validation.md is met.
+DEFAULT_CELLS_PER_DIAMETER = 20
+
+
+class ConfigError(ValueError):
+    """A configuration value is missing, of the wrong type or out of range."""
+
+
+def _check(cond: bool, field: str, allowed: str, value) -> None:
+    if not cond:
+        raise ConfigError(f"SolverConfig.{field}: got {value!r}, allowed: {allowed}")
+
+
+@dataclass(frozen=True)
+class SolverConfig:
+    """Jet-controlled cylinder in a channel, nondimensional (D = 1, U_b = 1, rho = 1).
+
+    Args:
+        cells_per_diameter: lattice cells across the cylinder diameter (default
+            ``DEFAULT_CELLS_PER_DIAMETER``; 10-20 for fast work).
+        reynolds: ``Re = U_b D / nu`` (default 100).
+        lattice_velocity: mean inflow velocity in lattice units; sets the Mach
+            number ``Ma = lattice_velocity * sqrt(3)`` and the time step
+            ``dt = lattice_velocity / cells_per_diameter`` (default 0.05; at 10
+            cells/D, 0.1 was seen to go unstable while 0.05 ran).
+        length: channel length (default 22).
+        height: channel height (default 4.1).
+        cylinder_x: cylinder centre distance from the inlet (default 2).
+        cylinder_offset: distance of the cylinder centre *below* the channel
+            centreline (default 0.05, which triggers shedding; 0 gives an exactly
+            mirror-symmetric problem).
+        symmetric: the no-shedding reference case: cylinder on the centreline,
+            lower half of the channel with a symmetry plane (``cylinder_offset``
+            is ignored).
+        jet_width_deg: angular width of each jet (default 10).
+        jet_time_constant: time constant, in t* units, of the exponential
+            smoothing of the applied jet strength toward the command (default 0.05).
+        sponge_length: length of the absorbing zone in front of the outlet (default 2).
+        sponge_viscosity_factor: viscosity at the outlet relative to the physical one
+            (default 8, ramped quadratically over the sponge).
+        trt_magic: TRT magic parameter Lambda (default 3/16, walls exactly half-way).
+        trt_max_tau_minus: upper bound on the odd-moment relaxation time; where
+            ``trt_magic`` would exceed it (tau close to 1/2), Lambda is lowered to
+            meet it (default 2: at 10 cells/D, Lambda = 3/16 went unstable at the inlet).
+        cylinder: False gives an empty channel (Poiseuille verification; no jets).
+        perturbation: amplitude, relative to ``U_b``, of the vortex-pair perturbation
+            added to the initial Poiseuille flow behind the cylinder to trigger
+            shedding quickly (default 0.1; 0 disables it).
+    """
+
+    cells_per_diameter: int = DEFAULT_CELLS_PER_DIAMETER
+    reynolds: float = 100.0
+    lattice_velocity: float = 0.05
+    length: float = 22.0
+    height: float = 4.1
+    cylinder_x: float = 2.0
+    cylinder_offset: float = 0.05
+    symmetric: bool = False
+    cylinder: bool = True
+    jet_width_deg: float = 10.0
+    jet_time_constant: float = 0.05
+    sponge_length: float = 2.0
+    sponge_viscosity_factor: float = 8.0
+    trt_magic: float = 3.0 / 16.0
+    trt_max_tau_minus: float = 2.0
+    perturbation: float = 0.1
+
+    def __post_init__(self) -> None:
+        n = self.cells_per_diameter
+        _check(isinstance(n, int) and not isinstance(n, bool) and 4 <= n <= 400,
+               "cells_per_diameter", "an integer in [4, 400]", n)
+        _check(_real(self.reynolds) and 1.0 <= self.reynolds <= 1000.0, "reynolds", "a number in [1, 1000]", self.reynolds)
+        _check(_real(self.lattice_velocity) and 0.0 < self.lattice_velocity <= 0.15,
+               "lattice_velocity", "a number in (0, 0.15] (Mach number below 0.26)", self.lattice_velocity)
+        _check(_real(self.length) and self.length >= self.cylinder_x + 4.0 + self.sponge_length,
+               "length", "a number >= cylinder_x + 4 + sponge_length", self.length)
+        _check(_real(self.height) and self.height > 1.5, "height", "a number > 1.5", self.height)
+        _check(_real(self.cylinder_x) and self.cylinder_x >= 1.0, "cylinder_x", "a number >= 1", self.cylinder_x)
+        _check(_real(self.cylinder_offset) and abs(self.cylinder_offset) <= self.height / 2 - 0.75,
+               "cylinder_offset", f"a number with |offset| <= {self.height / 2 - 0.75:.3f}", self.cylinder_offset)
+        _check(isinstance(self.symmetric, bool), "symmetric", "true or false", self.symmetric)
+        _check(isinstance(self.cylinder, bool), "cylinder", "true or false", self.cylinder)
+        _check(_real(self.jet_width_deg) and 1.0 <= self.jet_width_deg <= 60.0,
+               "jet_width_deg", "a number in [1, 60]", self.jet_width_deg)
+        _check(_real(self.jet_time_constant) and self.jet_time_constant >= 0.0,
+               "jet_time_constant", "a number >= 0 (0: no smoothing)", self.jet_time_constant)
+        _check(_real(self.sponge_length) and self.sponge_length >= 0.0, "sponge_length", "a number >= 0", self.sponge_length)
+        _check(_real(self.sponge_viscosity_factor) and self.sponge_viscosity_factor >= 1.0,
+               "sponge_viscosity_factor", "a number >= 1", self.sponge_viscosity_factor)
+        _check(_real(self.trt_magic) and 0.0 < self.trt_magic <= 1.0, "trt_magic", "a number in (0, 1]", self.trt_magic)
+        _check(_real(self.trt_max_tau_minus) and self.trt_max_tau_minus > 0.5, "trt_max_tau_minus", "a number > 0.5",
+               self.trt_max_tau_minus)
+        _check(_real(self.perturbation) and 0.0 <= self.perturbation <= 0.5, "perturbation", "a number in [0, 0.5]",
+               self.perturbation)
+        tau = 3.0 * self.viscosity_lattice + 0.5
+        _check(tau > 0.5005, "lattice_velocity",
+               f"a value giving relaxation time tau > 0.5005 (got tau = {tau:.5f}; raise it or the resolution)",
+               self.lattice_velocity)
+
+    @property
+    def viscosity_lattice(self) -> float:
+        """Kinematic viscosity in lattice units."""
+        return self.lattice_velocity * self.cells_per_diameter / self.reynolds
+
+    @property
+    def dt(self) -> float:
+        """Solver time step in t* units."""
+        return self.lattice_velocity / self.cells_per_diameter
+
+    def steps_for(self, duration: float) -> int:
+        """Number of solver steps covering ``duration`` t* (at least one)."""
+        return max(1, round(duration / self.dt))
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "SolverConfig":
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ConfigError(f"SolverConfig: unknown field(s) {unknown}; allowed: {sorted(known)}")
+        return cls(**data)
+
+
+def _real(x) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)

@@ -1,0 +1,333 @@
+"""Batched D2Q9 TRT lattice-Boltzmann solver of the jet-controlled cylinder.
+
+The physics is functional: :class:`CylinderFlow` holds the geometry tensors and
+``advance(state, command, n_steps) -> (state, record)`` returns new tensors.
+
+Example::
+
+    >>> import torch
+    >>> from afc_graph.solver import CylinderFlow, SolverConfig
+    >>> flow = CylinderFlow(SolverConfig(cells_per_diameter=8))
+    >>> state = flow.initial_state(batch=2)
+    >>> state, record = flow.advance(state, torch.zeros(2), n_steps=10)
+    >>> record.drag.shape
+    torch.Size([2, 10])
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+import torch
+
+from .config import SolverConfig
+from .geometry import Geometry, build_geometry
+from .lattice import CS2, MIRROR_Y, OPPOSITE, VELOCITIES, WEIGHTS, equilibrium, moments
+
+#: Density and lattice-velocity bounds outside which a flow counts as diverged.
+DENSITY_RANGE = (0.7, 1.3)
+MAX_LATTICE_SPEED = 0.45
+
+
+class SimulationDiverged(RuntimeError):
+    """A flow of the batch left the physical range (non-finite or out-of-range state).
+
+    Attributes:
+        flow_index: index of the first offending flow in the batch.
+        time: its simulated time (t*).
+        quantity: what was out of range (``"density"``, ``"velocity"``, ``"force"``).
+        value: the offending value.
+    """
+
+    def __init__(self, flow_index: int, time: float, quantity: str, value: float, allowed: str):
+        self.flow_index, self.time, self.quantity, self.value = flow_index, time, quantity, value
+        super().__init__(f"flow {flow_index} diverged at t* = {time:.4f}: {quantity} = {value:.6g} (allowed {allowed})")
+
+
+@dataclass(frozen=True)
+class FlowState:
+    """State of a batch of B flows.
+
+    Attributes:
+        populations: ``(B, 9, X, Y)`` lattice populations.
+        jet_strength: ``(B,)`` applied (smoothed) mass flux Q_1 of the upper jet, U_b D units
+            (the lower jet carries ``-Q_1``).
+        step: ``(B,)`` int64 solver steps taken since the state's time origin.
+    """
+
+    populations: torch.Tensor
+    jet_strength: torch.Tensor
+    step: torch.Tensor
+
+    @property
+    def batch_size(self) -> int:
+        return self.populations.shape[0]
+
+
+@dataclass(frozen=True)
+class StepRecord:
+    """Per-solver-step history of one ``advance`` call; each field ``(B, n_steps)``."""
+
+    drag: torch.Tensor
+    lift: torch.Tensor
+    jet_strength: torch.Tensor
+
+
+class CylinderFlow:
+    """Solver for a batch of flows sharing one :class:`SolverConfig`.
+
+    Args:
+        config: the physical set-up and resolution.
+        device: torch device (default ``"cpu"``).
+        dtype: floating dtype of the populations (default float32; float64 for tests).
+        compile: wrap the single step in :func:`torch.compile` (default False). Falls back
+            to eager mode, with a warning, when compilation is unavailable.
+
+    Shapes:
+        state populations ``(B, 9, X, Y)``; commands and jet strengths ``(B,)``;
+        probe pressures ``(B, P)``.
+    """
+
+    def __init__(self, config: SolverConfig | None = None, device="cpu", dtype=torch.float32, compile: bool = False):
+        self.config = config or SolverConfig()
+        self.device = torch.device(device)
+        self.dtype = dtype
+        self.geometry: Geometry = build_geometry(self.config)
+        g, cfg = self.geometry, self.config
+        self.nx, self.ny = g.nx, g.ny
+        as_t = lambda a, dt=dtype: torch.as_tensor(np.asarray(a), dtype=dt, device=self.device)  # noqa: E731
+        links = g.links
+        self._target = as_t(links.target, torch.long)
+        self._source1 = as_t(links.source1, torch.long)
+        self._source2 = as_t(links.source2, torch.long)
+        self._weight1 = as_t(links.weight1)
+        self._weight2 = as_t(links.weight2)
+        self._wall_term = as_t(links.wall_term)
+        self._jet_term = as_t(links.jet_term)
+        cyl = links.on_cylinder
+        self._cyl = as_t(np.flatnonzero(cyl), torch.long)
+        d_of_link = links.target // (g.nx * g.ny)
+        c = np.array(VELOCITIES, dtype=float)
+        self._cyl_c = as_t(c[d_of_link[cyl]])  # (Lc, 2)
+        self._cyl_uj = as_t(links.jet_velocity[cyl])  # (Lc, 2) per unit Q_1
+        self._solid = as_t(g.solid, torch.bool)
+        self._rest = as_t(WEIGHTS).view(9, 1, 1)
+        self._opp = list(OPPOSITE)
+        nu = cfg.viscosity_lattice * (1.0 + (cfg.sponge_viscosity_factor - 1.0) * g.sponge)
+        omega_plus = 1.0 / (3.0 * nu + 0.5)
+        tau_minus = np.minimum(cfg.trt_magic / (1.0 / omega_plus - 0.5) + 0.5, cfg.trt_max_tau_minus)
+        omega_minus = 1.0 / tau_minus
+        self._omega_plus = as_t(omega_plus).view(1, 1, g.nx, 1)
+        self._omega_minus = as_t(omega_minus).view(1, 1, g.nx, 1)
+        # Force scale: C = F / (rho U^2 D / 2); the half domain carries half the drag.
+        self._force_scale = (2.0 if cfg.symmetric else 1.0) / (0.5 * cfg.lattice_velocity**2 * g.n)
+        tau_s = cfg.jet_time_constant
+        self._blend = 1.0 if tau_s == 0 else 1.0 - math.exp(-cfg.dt / tau_s)
+        self._step_fn = self._step
+        if compile:
+            self._step_fn = _try_compile(self._step)
+
+    # ------------------------------------------------------------------ physics
+    def _step(self, f: torch.Tensor, q1: torch.Tensor):
+        """One collide-stream-boundary step. ``f (B, 9, X, Y)``, ``q1 (B,)`` -> ``f, force (B, 2)``."""
+        b = f.shape[0]
+        rho, ux, uy = moments(f)
+        feq = equilibrium(rho, ux, uy)
+        neq = f - feq
+        neq_opp = neq[:, self._opp]
+        sym = 0.5 * (neq + neq_opp)
+        anti = 0.5 * (neq - neq_opp)
+        post = f - self._omega_plus * sym - self._omega_minus * anti
+
+        streamed = torch.stack(
+            [torch.roll(post[:, d], shifts=(cx, cy), dims=(1, 2)) if d else post[:, 0]
+             for d, (cx, cy) in enumerate(VELOCITIES)], dim=1)
+
+        # Outlet, constant pressure (anti-bounce-back, rho = 1, velocity of the last column).
+        uxo, uyo = ux[:, -1], uy[:, -1]
+        usq = 1.5 * (uxo * uxo + uyo * uyo)
+        for d in (3, 6, 7):
+            cx, cy = VELOCITIES[d]
+            cu = cx * uxo + cy * uyo
+            streamed[:, d, -1] = -post[:, OPPOSITE[d], -1] + 2.0 * WEIGHTS[d] * (1.0 + 4.5 * cu * cu - usq)
+
+        flat_post = post.reshape(b, -1)
+        g1 = flat_post[:, self._source1]
+        value = (self._weight1 * g1 + self._weight2 * flat_post[:, self._source2]
+                 + self._wall_term + self._jet_term * q1[:, None])
+        flat_new = streamed.reshape(b, -1)
+        flat_new[:, self._target] = value
+
+        # Momentum exchange with the moving-wall correction on the cylinder links.
+        gc, vc = g1[:, self._cyl], value[:, self._cyl]
+        force = -(gc + vc) @ self._cyl_c - (q1[:, None] * (gc - vc)) @ self._cyl_uj
+        return streamed, force
+
+    def advance(self, state: FlowState, command: torch.Tensor, n_steps: int, check: bool = True):
+        """Advance every flow ``n_steps`` solver steps with jet command ``command`` (B,) (Q_1, U_b D units).
+
+        The applied jet strength relaxes toward the command each step with the
+        configured time constant. Returns the new state and a :class:`StepRecord`.
+        Raises :class:`SimulationDiverged` when a flow leaves the physical range.
+        """
+        f, q = state.populations, state.jet_strength
+        command = torch.as_tensor(command, dtype=self.dtype, device=self.device).reshape(-1).expand(f.shape[0])
+        forces, strengths = [], []
+        for _ in range(int(n_steps)):
+            q = q + self._blend * (command - q)
+            f, force = self._step_fn(f, q)
+            forces.append(force)
+            strengths.append(q)
+        f = torch.where(self._solid, self._rest, f)
+        forces = torch.stack(forces, dim=1) * self._force_scale if forces else f.new_zeros(f.shape[0], 0, 2)
+        new = FlowState(f, q, state.step + int(n_steps))
+        if check:
+            self.check(new, forces)
+        lift = forces[..., 1] if not self.config.symmetric else torch.zeros_like(forces[..., 1])
+        strength = torch.stack(strengths, dim=1) if strengths else forces[..., 0]
+        return new, StepRecord(forces[..., 0], lift, strength)
+
+    def check(self, state: FlowState, forces: torch.Tensor | None = None) -> None:
+        """Raise :class:`SimulationDiverged` if any flow is non-finite or out of range."""
+        rho, ux, uy = moments(state.populations)
+        speed = torch.sqrt(ux * ux + uy * uy)
+        per_flow = {
+            "density": (torch.amin(rho, dim=(1, 2)), torch.amax(rho, dim=(1, 2)), DENSITY_RANGE),
+            "velocity": (None, torch.amax(speed, dim=(1, 2)) / self.config.lattice_velocity,
+                         (0.0, MAX_LATTICE_SPEED / self.config.lattice_velocity)),
+        }
+        if forces is not None and forces.numel():
+            fmax = forces.abs().amax(dim=(1, 2))
+            per_flow["force"] = (None, fmax, (0.0, 1e3))
+        for name, (lo, hi, (amin, amax)) in per_flow.items():
+            bad = ~torch.isfinite(hi) | (hi > amax)
+            if lo is not None:
+                bad |= ~torch.isfinite(lo) | (lo < amin)
+            if bool(bad.any()):
+                i = int(torch.nonzero(bad)[0])
+                value = float(hi[i]) if lo is None or not (lo[i] < amin) else float(lo[i])
+                raise SimulationDiverged(i, self.time(state)[i].item(), name, value, f"[{amin:g}, {amax:g}]")
+
+    # ------------------------------------------------------------------ states
+    def initial_state(self, batch: int = 1, perturb: bool | None = None) -> FlowState:
+        """Poiseuille flow at rho = 1, plus (unless symmetric) a small vortex behind the cylinder.
+
+        The vortex (peak speed ``config.perturbation * U_b``, radius 0.25 D, 1 D
+        behind the cylinder centre, above the wake axis) breaks the up-down
+        symmetry so that shedding saturates within about 30 t*.
+        """
+        g = self.geometry
+        x = torch.arange(g.nx, dtype=torch.float64) + 0.5
+        y = torch.arange(g.ny, dtype=torch.float64) + 0.5
+        yy = y.expand(g.nx, g.ny)
+        xx = x[:, None].expand(g.nx, g.ny)
+        ux = torch.as_tensor(g.inflow_velocity(yy.numpy()))
+        uy = torch.zeros_like(ux)
+        perturb = (not self.config.symmetric) if perturb is None else perturb
+        if perturb and self.config.perturbation > 0:
+            x0, y0 = g.cylinder_centre[0] + g.n, g.cylinder_centre[1] + 0.25 * g.n
+            r0 = 0.25 * g.n
+            dx, dy = (xx - x0) / r0, (yy - y0) / r0
+            bump = self.config.perturbation * self.config.lattice_velocity * torch.exp(0.5 - 0.5 * (dx * dx + dy * dy))
+            ux, uy = ux - dy * bump, uy + dx * bump
+        solid = torch.as_tensor(g.solid)
+        ux, uy = ux.masked_fill(solid, 0.0), uy.masked_fill(solid, 0.0)
+        f = equilibrium(torch.ones_like(ux)[None], ux[None], uy[None]).to(self.device, self.dtype)
+        f = f.expand(batch, -1, -1, -1).contiguous()
+        zeros = torch.zeros(batch, dtype=self.dtype, device=self.device)
+        return FlowState(f, zeros, torch.zeros(batch, dtype=torch.long, device=self.device))
+
+    def time(self, state: FlowState) -> torch.Tensor:
+        """Simulated time of each flow (t*, float64, ``(B,)``)."""
+        return state.step.to(torch.float64) * self.config.dt
+
+    def mirror(self, state: FlowState) -> FlowState:
+        """Reflect every flow about the channel centreline (jet strengths change sign).
+
+        Only defined when the lattice geometry is itself mirror-symmetric
+        (``cylinder_offset = 0``, full channel).
+        """
+        if not self.geometry.mirror_symmetric:
+            raise ValueError("CylinderFlow.mirror: the geometry is not mirror-symmetric about the centreline; "
+                             "use cylinder_offset = 0 and symmetric = false")
+        f = state.populations[:, list(MIRROR_Y)].flip(-1)
+        return replace(state, populations=f.contiguous(), jet_strength=-state.jet_strength)
+
+    def macroscopic(self, state: FlowState):
+        """Pressure ``p = c_s^2 (rho - 1)`` in ``rho U_b^2`` units and velocity in ``U_b`` units, each ``(B, X, Y)``."""
+        rho, ux, uy = moments(state.populations)
+        u = self.config.lattice_velocity
+        p = CS2 * (rho - 1.0) / u**2
+        fluid = ~self._solid
+        return p * fluid, ux / u * fluid, uy / u * fluid
+
+    def probe_stencil(self, points) -> "ProbeStencil":
+        """Bilinear interpolation stencil for physical points ``(P, 2)`` (x from the inlet, y from the bottom wall)."""
+        return ProbeStencil.build(self, points)
+
+    def probe_pressure(self, state: FlowState, stencil: "ProbeStencil") -> torch.Tensor:
+        """Pressure at the stencil's probes, ``(B, P)`` in ``rho U_b^2`` units."""
+        f = state.populations
+        rho = f.sum(1).reshape(f.shape[0], -1)
+        u = self.config.lattice_velocity
+        return CS2 * ((rho[:, stencil.index] * stencil.weight).sum(-1) - 1.0) / u**2
+
+
+@dataclass(frozen=True)
+class ProbeStencil:
+    """Four nodes and weights per probe; weights on solid nodes are dropped and renormalised.
+
+    Shapes: ``index (P, 4)`` flat node indices, ``weight (P, 4)``.
+    """
+
+    index: torch.Tensor
+    weight: torch.Tensor
+
+    @classmethod
+    def build(cls, flow: CylinderFlow, points) -> "ProbeStencil":
+        g = flow.geometry
+        pts = np.asarray(points, dtype=float).reshape(-1, 2)
+        height = g.ny / g.n
+        lx, ly = pts[:, 0] * g.n - 0.5, pts[:, 1] * g.n - 0.5
+        bad = (pts[:, 0] <= 0) | (pts[:, 0] >= g.nx / g.n) | (pts[:, 1] <= 0) | (pts[:, 1] >= height)
+        xc, yc = g.cylinder_centre
+        bad |= (pts[:, 0] * g.n - xc) ** 2 + (pts[:, 1] * g.n - yc) ** 2 <= g.radius**2
+        if bad.any():
+            k = int(np.flatnonzero(bad)[0])
+            raise ValueError(f"probe {k} at {tuple(pts[k])} lies outside the fluid "
+                             f"(allowed: 0 < x < {g.nx / g.n:g}, 0 < y < {height:g}, outside the cylinder)")
+        i0 = np.clip(np.floor(lx).astype(int), 0, g.nx - 2)
+        j0 = np.clip(np.floor(ly).astype(int), 0, g.ny - 2)
+        tx, ty = np.clip(lx - i0, 0, 1), np.clip(ly - j0, 0, 1)
+        ii = np.stack([i0, i0 + 1, i0, i0 + 1], 1)
+        jj = np.stack([j0, j0, j0 + 1, j0 + 1], 1)
+        w = np.stack([(1 - tx) * (1 - ty), tx * (1 - ty), (1 - tx) * ty, tx * ty], 1)
+        w = w * ~g.solid[ii, jj]
+        w = w / w.sum(1, keepdims=True)
+        as_t = lambda a, dt: torch.as_tensor(a, dtype=dt, device=flow.device)  # noqa: E731
+        return cls(as_t(ii * g.ny + jj, torch.long), as_t(w, flow.dtype))
+
+
+def _try_compile(fn):
+    import warnings
+
+    try:
+        compiled = torch.compile(fn, dynamic=False)
+    except Exception as exc:  # pragma: no cover - depends on the toolchain
+        warnings.warn(f"torch.compile unavailable ({exc}); using eager mode", RuntimeWarning, stacklevel=3)
+        return fn
+
+    state = {"fn": compiled}
+
+    def run(f, q):
+        try:
+            return state["fn"](f, q)
+        except Exception as exc:  # pragma: no cover - depends on the toolchain
+            warnings.warn(f"torch.compile failed ({type(exc).__name__}: {exc}); using eager mode",
+                          RuntimeWarning, stacklevel=3)
+            state["fn"] = fn
+            return fn(f, q)
+
+    return run

@@ -1,0 +1,249 @@
+"""Lattice geometry of the channel, cylinder, jets and boundary links.
+
+Everything here is computed once per configuration, in float64 NumPy, and then
+moved to the solver's device. Index space: node ``(i, j)`` sits at lattice
+coordinates ``(i + 1/2, j + 1/2)``; the channel walls and the inlet lie on the
+cell faces ``y = 0``, ``y = ny``, ``x = 0`` (half-way bounce-back) and the
+outlet on ``x = nx``. Physical coordinates are lattice coordinates divided by
+``cells_per_diameter``.
+
+Boundary links
+--------------
+Every population that streams into a fluid node from outside the fluid (walls,
+inlet, cylinder, symmetry plane) is a *link* ``(d, node)``. Its new value is
+
+.. math:: f_d(n) = a_1 f^*_{s_1} + a_2 f^*_{s_2} + b + k\\,Q_1
+
+with post-collision populations ``f*`` gathered at two flat indices, a fixed
+moving-wall term ``b`` (the inlet profile) and a jet term ``k`` per unit jet
+flux ``Q_1``. Half-way bounce-back is ``a_1 = 1, a_2 = 0``; the cylinder uses
+Bouzidi's linear interpolation with the exact link-circle intersection ``q``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .config import SolverConfig
+from .lattice import MIRROR_Y, OPPOSITE, VELOCITIES, WEIGHTS
+
+C = np.array(VELOCITIES, dtype=np.int64)
+W = np.array(WEIGHTS)
+OPP = np.array(OPPOSITE)
+
+
+@dataclass(frozen=True)
+class Links:
+    """Boundary links, one row per link (see module docstring). Shapes ``(L,)``."""
+
+    target: np.ndarray  # flat index d * nx * ny + i * ny + j
+    source1: np.ndarray
+    weight1: np.ndarray
+    source2: np.ndarray
+    weight2: np.ndarray
+    wall_term: np.ndarray  # moving-wall term of the inlet
+    jet_term: np.ndarray  # moving-wall term per unit jet flux Q_1 (U_b D units)
+    on_cylinder: np.ndarray  # bool: counts in the momentum exchange
+    jet_id: np.ndarray  # 0 none, 1 upper jet, 2 lower jet
+    jet_velocity: np.ndarray  # (L, 2) wall velocity per unit Q_1, lattice units
+
+
+@dataclass(frozen=True)
+class Geometry:
+    """Discretised problem for one :class:`SolverConfig`.
+
+    Attributes:
+        nx, ny: nodes streamwise and wall-normal.
+        n: cells per diameter.
+        cylinder_centre: ``(xc, yc)`` in lattice coordinates (snapped to a lattice
+            mirror line, so that the cylinder is exactly up-down symmetric on the grid).
+        radius: cylinder radius in lattice units.
+        channel_height: effective channel height in D (``ny / n``, doubled in the symmetric case).
+        solid: ``(nx, ny)`` bool, nodes inside the cylinder.
+        links: the boundary links.
+        q_ref: reference mass flux through the cylinder diameter from the inflow profile.
+        sponge: ``(nx,)`` ramp in [0, 1] of the outlet sponge.
+    """
+
+    config: SolverConfig
+    nx: int
+    ny: int
+    n: int
+    cylinder_centre: tuple[float, float]
+    radius: float
+    channel_height: float
+    solid: np.ndarray
+    links: Links
+    q_ref: float
+    sponge: np.ndarray
+
+    @property
+    def mirror_symmetric(self) -> bool:
+        """Whether reflecting about the channel centreline maps the lattice geometry onto itself."""
+        return (not self.config.symmetric) and bool(np.array_equal(self.solid, self.solid[:, ::-1]))
+
+    def to_physical(self, i, j):
+        """Physical coordinates of node indices."""
+        return (np.asarray(i) + 0.5) / self.n, (np.asarray(j) + 0.5) / self.n
+
+    def inflow_velocity(self, y_lattice: np.ndarray) -> np.ndarray:
+        """Parabolic inflow ``6 U y (H - y) / H^2`` in lattice units at lattice heights ``y``."""
+        h = self.channel_height * self.n
+        u = self.config.lattice_velocity
+        return 6.0 * u * y_lattice * (h - y_lattice) / h**2
+
+
+def build_geometry(config: SolverConfig) -> Geometry:
+    n = config.cells_per_diameter
+    nx = round(config.length * n)
+    full_ny = round(config.height * n)
+    if config.symmetric:
+        ny = round(config.height * n / 2)
+        yc = float(ny)  # the symmetry plane y = ny cuts the cylinder in half
+        height = 2 * ny / n
+    else:
+        ny = full_ny
+        yc = _snap_half(ny / 2 - config.cylinder_offset * n)
+        height = ny / n
+    xc = _snap_half(config.cylinder_x * n)
+    radius = 0.5 * n
+
+    ii, jj = np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij")
+    solid = (ii + 0.5 - xc) ** 2 + (jj + 0.5 - yc) ** 2 < radius**2
+    if not config.cylinder:
+        solid[:] = False
+
+    xs = config.length - config.sponge_length
+    xphys = (np.arange(nx) + 0.5) / n
+    sponge = np.clip((xphys - xs) / max(config.sponge_length, 1e-12), 0.0, 1.0) ** 2 if config.sponge_length else np.zeros(nx)
+
+    geo = Geometry(config, nx, ny, n, (xc, yc), radius, height, solid, None, 0.0, sponge)  # type: ignore[arg-type]
+    q_ref = _reference_flux(geo)
+    links = _build_links(geo)
+    return Geometry(config, nx, ny, n, (xc, yc), radius, height, solid, links, q_ref, sponge)
+
+
+def _snap_half(v: float) -> float:
+    return round(2.0 * v) / 2.0
+
+
+def _reference_flux(geo: Geometry) -> float:
+    """Mass flux of the inflow profile across the cylinder's diameter, U_b D units."""
+    h = geo.channel_height
+    yc = geo.cylinder_centre[1] / geo.n
+    lo, hi = yc - 0.5, yc + 0.5
+    prim = lambda y: 6.0 * (h * y**2 / 2 - y**3 / 3) / h**2  # noqa: E731
+    return prim(hi) - prim(lo)
+
+
+def _circle_fraction(px, py, cx, cy, xc, yc, r):
+    """Fraction q of the link from (px, py) towards (px - cx, py - cy) where it meets the circle."""
+    dx, dy = px - xc, py - yc
+    cc = cx * cx + cy * cy
+    b = dx * cx + dy * cy
+    disc = b * b - cc * (dx * dx + dy * dy - r * r)
+    return (b - math.sqrt(max(disc, 0.0))) / cc
+
+
+def _build_links(geo: Geometry) -> Links:
+    cfg, n, nx, ny = geo.config, geo.n, geo.nx, geo.ny
+    xc, yc = geo.cylinder_centre
+    r = geo.radius
+    half_width = math.radians(cfg.jet_width_deg) / 2
+    # Jet amplitude per unit flux: Q = A R (2 omega / pi) for u_n = A cos(pi theta / omega).
+    amp_per_q = math.pi / (2 * (2 * half_width) * 0.5) * cfg.lattice_velocity
+    solid = geo.solid
+    rows = {k: [] for k in ("t", "s1", "w1", "s2", "w2", "b", "k", "cyl", "jet", "ujx", "ujy")}
+    xy = nx * ny
+
+    def flat(d, i, j):
+        return d * xy + i * ny + j
+
+    def inside_cylinder(px, py):
+        return cfg.cylinder and (px - xc) ** 2 + (py - yc) ** 2 < r * r
+
+    # Only nodes next to the domain's edge or to the cylinder can have links.
+    near = np.zeros((nx + 2, ny + 2), dtype=bool)
+    near[0, :] = near[-1, :] = near[:, 0] = near[:, -1] = True
+    near[1:-1, 1:-1] |= solid
+    grown = near.copy()
+    for cx, cy in C[1:]:
+        grown[1:-1, 1:-1] |= near[1 - cx:nx + 1 - cx, 1 - cy:ny + 1 - cy]
+    candidates = np.argwhere(grown[1:-1, 1:-1] & ~solid)
+    for i, j in candidates.tolist():
+        px, py = i + 0.5, j + 0.5
+        for d in range(1, 9):
+            cx, cy = C[d]
+            si, sj = i - cx, j - cy
+            in_domain = 0 <= si < nx and 0 <= sj < ny
+            if in_domain and not solid[si, sj]:
+                continue
+            if inside_cylinder(si + 0.5, sj + 0.5):
+                q = _circle_fraction(px, py, cx, cy, xc, yc, r)
+                fi, fj = i + cx, j + cy
+                next_fluid = 0 <= fi < nx and 0 <= fj < ny and not solid[fi, fj]
+                if q < 0.5 and next_fluid:
+                    w1, s2, w2, scale = 2 * q, flat(OPP[d], fi, fj), 1 - 2 * q, 1.0
+                elif q >= 0.5:
+                    w1, s2, w2, scale = 1 / (2 * q), flat(d, i, j), 1 - 1 / (2 * q), 1 / (2 * q)
+                else:  # thin gap: plain half-way bounce-back
+                    w1, s2, w2, scale = 1.0, flat(d, i, j), 0.0, 1.0
+                wx, wy = px - q * cx, py - q * cy
+                theta = math.atan2(wy - yc, wx - xc)
+                jet, uj = 0, (0.0, 0.0)
+                for jet_index, (centre, sign) in enumerate(((math.pi / 2, 1.0), (-math.pi / 2, -1.0)), start=1):
+                    dtheta = theta - centre
+                    if abs(dtheta) < half_width:
+                        un = sign * amp_per_q * math.cos(math.pi * dtheta / (2 * half_width))
+                        jet, uj = jet_index, (un * math.cos(theta), un * math.sin(theta))
+                k = scale * 2 * W[d] * 3 * (cx * uj[0] + cy * uj[1])
+                _append(rows, flat(d, i, j), flat(OPP[d], i, j), w1, s2, w2, 0.0, k, True, jet, uj)
+            elif sj < 0 or (sj >= ny and not cfg.symmetric):
+                _append(rows, flat(d, i, j), flat(OPP[d], i, j), 1.0, 0, 0.0, 0.0, 0.0, False, 0, (0, 0))
+            elif sj >= ny:  # symmetry plane: specular reflection
+                mi = si if 0 <= si < nx else i
+                _append(rows, flat(d, i, j), flat(MIRROR_Y[d], mi, j), 1.0, 0, 0.0, 0.0, 0.0, False, 0, (0, 0))
+            elif si < 0:  # inlet: moving wall with the parabolic profile at the crossing point
+                u_in = float(geo.inflow_velocity(np.array(py - cy / 2)))
+                b = 2 * W[d] * 3 * cx * u_in
+                _append(rows, flat(d, i, j), flat(OPP[d], i, j), 1.0, 0, 0.0, b, 0.0, False, 0, (0, 0))
+            # si >= nx: outlet, handled by the pressure boundary
+    links = Links(
+        target=np.array(rows["t"], dtype=np.int64),
+        source1=np.array(rows["s1"], dtype=np.int64),
+        weight1=np.array(rows["w1"]),
+        source2=np.array(rows["s2"], dtype=np.int64),
+        weight2=np.array(rows["w2"]),
+        wall_term=np.array(rows["b"]),
+        jet_term=np.array(rows["k"]),
+        on_cylinder=np.array(rows["cyl"], dtype=bool),
+        jet_id=np.array(rows["jet"], dtype=np.int64),
+        jet_velocity=np.stack([np.array(rows["ujx"]), np.array(rows["ujy"])], axis=1),
+    )
+    return _calibrate_jets(links, geo)
+
+
+def _append(rows, t, s1, w1, s2, w2, b, k, cyl, jet, uj):
+    for key, v in zip(("t", "s1", "w1", "s2", "w2", "b", "k", "cyl", "jet", "ujx", "ujy"),
+                      (t, s1, w1, s2, w2, b, k, cyl, jet, uj[0], uj[1])):
+        rows[key].append(v)
+
+
+def _calibrate_jets(links: Links, geo: Geometry) -> Links:
+    """Scale each jet so that its discrete moving-wall mass flux equals the command exactly.
+
+    The mass a link injects per step is its moving-wall term; summed over a jet it
+    must equal ``Q_j * U_b * D`` in lattice units (``Q_1 = -Q_2``: zero net flux).
+    """
+    scale = np.ones_like(links.jet_term)
+    unit = geo.config.lattice_velocity * geo.n
+    for jet_index, sign in ((1, 1.0), (2, -1.0)):
+        sel = links.jet_id == jet_index
+        nominal = links.jet_term[sel].sum() / unit
+        if sel.any():
+            scale[sel] = sign / nominal
+    return Links(**{**links.__dict__, "jet_term": links.jet_term * scale,
+                    "jet_velocity": links.jet_velocity * scale[:, None]})

@@ -1,0 +1,151 @@
+import numpy as np
+import pytest
+import torch
+
+from afc_graph.solver import CylinderFlow, FlowState, SimulationDiverged, SolverConfig
+from afc_graph.solver.lattice import equilibrium, moments
+
+
+def test_collision_and_streaming_conserve_mass_in_a_closed_box_of_walls():
+    # Empty channel at rest: walls, resting inlet wall, zero-flux outlet at rest -> mass is conserved exactly.
+    flow = CylinderFlow(SolverConfig(cells_per_diameter=6, cylinder=False), dtype=torch.float64)
+    flow._wall_term.zero_()  # inlet at rest
+    g = torch.Generator().manual_seed(0)
+    rho = 1.0 + 0.01 * torch.rand(1, flow.nx, flow.ny, generator=g, dtype=torch.float64)
+    zero = torch.zeros_like(rho)
+    f = equilibrium(rho, zero, zero)
+    state = FlowState(f, torch.zeros(1, dtype=torch.float64), torch.zeros(1, dtype=torch.long))
+    interior_mass = lambda s: s.populations[:, :, :-1].sum()  # noqa: E731 - the outlet column exchanges mass
+    m0 = f.sum()
+    new, _ = flow.advance(state, torch.zeros(1), 1)
+    # One step: everything that left the interior went to the outlet column or came back from walls.
+    assert float((new.populations.sum() - m0).abs()) < 0.02 * float(f[:, :, -1].sum())
+    assert torch.isfinite(interior_mass(new))
+
+
+def test_poiseuille_profile_in_empty_channel():
+    cfg = SolverConfig(cells_per_diameter=8, cylinder=False, reynolds=100.0)
+    flow = CylinderFlow(cfg, dtype=torch.float64)
+    geo = flow.geometry
+    # Start from the analytic solution, pressure gradient included, so that no acoustic
+    # transient is launched (it would take thousands of t* to decay at Re = 100).
+    state = flow.initial_state(1)
+    _, ux0, uy0 = moments(state.populations)
+    x = torch.arange(geo.nx, dtype=torch.float64)[:, None] + 0.5
+    nu, u_b, h_lat = cfg.viscosity_lattice, cfg.lattice_velocity, geo.ny
+    rho = 1.0 + 3.0 * 12.0 * nu * u_b / h_lat**2 * (geo.nx - x)
+    state = FlowState(equilibrium(rho.expand(geo.nx, geo.ny)[None], ux0, uy0), state.jet_strength, state.step)
+    state, _ = flow.advance(state, torch.zeros(1), cfg.steps_for(20.0))
+    _, ux, uy = flow.macroscopic(state)
+    y = (np.arange(geo.ny) + 0.5) / geo.n
+    h = geo.channel_height
+    exact = 6 * y * (h - y) / h**2
+    mid = ux[0, geo.nx // 2].numpy()
+    # TRT with Lambda = 3/16 puts half-way walls exactly; what is left is compressibility (Ma^2 ~ 1e-2)
+    # and the transient, hence 0.5% of the peak velocity.
+    np.testing.assert_allclose(mid, exact, atol=5e-3 * 1.5)
+    upstream_of_sponge = round((cfg.length - cfg.sponge_length) * geo.n)
+    # The bounce-back inlet leaves a transverse velocity of ~1% of U_b in its first cells; past one
+    # diameter the flow is parallel.
+    assert float(uy[0, geo.n:upstream_of_sponge].abs().max()) < 5e-3
+    # Mass conservation in steady state: the flux through every cross section equals U_b H.
+    flux = ux[0].sum(-1).numpy() / geo.n
+    np.testing.assert_allclose(flux[5:-5], h, rtol=2e-3)
+
+
+def _perturbed(flow, batch, seed=0):
+    state = flow.initial_state(batch)
+    g = torch.Generator().manual_seed(seed)
+    noise = 1 + 1e-3 * torch.randn(state.populations.shape, generator=g, dtype=torch.float64)
+    return FlowState(state.populations * noise.to(flow.dtype), state.jet_strength, state.step)
+
+
+def test_mirrored_state_with_opposite_jets_gives_mirrored_forces():
+    flow = CylinderFlow(SolverConfig(cells_per_diameter=8, cylinder_offset=0.0), dtype=torch.float64)
+    state = _perturbed(flow, 1)
+    mirrored = flow.mirror(state)
+    q = torch.tensor([0.05], dtype=torch.float64)
+    _, rec = flow.advance(state, q, 60)
+    _, rec_m = flow.advance(mirrored, -q, 60)
+    torch.testing.assert_close(rec_m.drag, rec.drag, rtol=0, atol=1e-11)
+    torch.testing.assert_close(rec_m.lift, -rec.lift, rtol=0, atol=1e-11)
+    assert float(rec.lift.abs().max()) > 1e-3  # the test is not trivially symmetric
+
+
+def test_mirror_refuses_an_asymmetric_geometry():
+    flow = CylinderFlow(SolverConfig(cells_per_diameter=8))
+    with pytest.raises(ValueError, match="not mirror-symmetric"):
+        flow.mirror(flow.initial_state(1))
+
+
+def test_batch_equals_single_runs():
+    flow = CylinderFlow(SolverConfig(cells_per_diameter=8), dtype=torch.float64)
+    batch = _perturbed(flow, 3)
+    commands = torch.tensor([0.0, 0.08, -0.05], dtype=torch.float64)
+    new, rec = flow.advance(batch, commands, 40)
+    for b in range(3):
+        single = FlowState(batch.populations[b:b + 1], batch.jet_strength[b:b + 1], batch.step[b:b + 1])
+        s_new, s_rec = flow.advance(single, commands[b:b + 1], 40)
+        torch.testing.assert_close(s_new.populations[0], new.populations[b], rtol=0, atol=1e-13)
+        torch.testing.assert_close(s_rec.drag[0], rec.drag[b], rtol=0, atol=1e-12)
+        torch.testing.assert_close(s_rec.jet_strength[0], rec.jet_strength[b], rtol=0, atol=0)
+
+
+def test_jet_strength_follows_command_with_time_constant_in_tstar():
+    for n in (8, 16):
+        cfg = SolverConfig(cells_per_diameter=n, jet_time_constant=0.1)
+        flow = CylinderFlow(cfg, dtype=torch.float64)
+        _, rec = flow.advance(flow.initial_state(1), torch.tensor([1.0]), cfg.steps_for(0.1))
+        # After one time constant the applied strength is 1 - 1/e of the command, at any resolution.
+        assert float(rec.jet_strength[0, -1]) == pytest.approx(1 - np.exp(-1), rel=1e-9)
+
+
+def test_divergence_is_reported_with_flow_index_time_and_quantity():
+    flow = CylinderFlow(SolverConfig(cells_per_diameter=8))
+    state = flow.initial_state(3)
+    f = state.populations.clone()
+    f[1, :, 30, 10] = float("nan")
+    bad = FlowState(f, state.jet_strength, state.step + 400)
+    with pytest.raises(SimulationDiverged) as info:
+        flow.advance(bad, torch.zeros(3), 2)
+    assert info.value.flow_index == 1
+    assert info.value.quantity == "density"
+    assert info.value.time == pytest.approx(402 * flow.config.dt)
+    # An out-of-range (but finite) state is caught too.
+    f = state.populations.clone()
+    f[2, 1, 50, 10] += 5.0
+    with pytest.raises(SimulationDiverged, match="flow 2"):
+        flow.check(FlowState(f, state.jet_strength, state.step))
+
+
+def test_probe_pressure_interpolates_bilinearly_and_rejects_points_in_the_cylinder():
+    flow = CylinderFlow(SolverConfig(cells_per_diameter=10), dtype=torch.float64)
+    state = flow.initial_state(1)
+    x = (torch.arange(flow.nx, dtype=torch.float64)[:, None] + 0.5) / 10
+    y = (torch.arange(flow.ny, dtype=torch.float64)[None, :] + 0.5) / 10
+    rho = 1 + 1e-3 * (0.3 * x + 0.7 * y)  # linear: bilinear interpolation is exact
+    zero = torch.zeros_like(rho)
+    state = FlowState(equilibrium(rho[None], zero[None], zero[None]), state.jet_strength, state.step)
+    pts = [(5.03, 1.21), (10.5, 3.9), (0.2, 0.2)]
+    stencil = flow.probe_stencil(pts)
+    p = flow.probe_pressure(state, stencil)[0]
+    expected = torch.tensor([(1e-3 * (0.3 * a + 0.7 * b)) / 3 / flow.config.lattice_velocity**2 for a, b in pts],
+                            dtype=torch.float64)
+    torch.testing.assert_close(p, expected, rtol=1e-9, atol=1e-12)
+    with pytest.raises(ValueError, match="probe 0 .* outside the fluid"):
+        flow.probe_stencil([(2.0, 2.0)])
+    rho_m, _, _ = moments(state.populations)
+    assert rho_m.shape == (1, flow.nx, flow.ny)
+
+
+@pytest.mark.compile
+def test_compiled_step_agrees_with_eager():
+    cfg = SolverConfig(cells_per_diameter=6)
+    eager = CylinderFlow(cfg)
+    compiled = CylinderFlow(cfg, compile=True)
+    state = eager.initial_state(2)
+    q = torch.tensor([0.0, 0.05])
+    a, ra = eager.advance(state, q, 20)
+    b, rb = compiled.advance(state, q, 20)
+    torch.testing.assert_close(b.populations, a.populations, rtol=1e-5, atol=1e-6)
+    torch.testing.assert_close(rb.drag, ra.drag, rtol=1e-4, atol=1e-5)

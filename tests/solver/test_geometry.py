@@ -1,0 +1,53 @@
+import math
+
+import numpy as np
+import pytest
+
+from afc_graph.solver import SolverConfig, build_geometry
+
+
+@pytest.mark.parametrize("n", [8, 10, 20])
+def test_cylinder_links_cut_the_circle_at_q_in_0_1(n):
+    geo = build_geometry(SolverConfig(cells_per_diameter=n))
+    links = geo.links
+    cyl = links.on_cylinder
+    assert cyl.sum() > 8 * n  # every boundary node has several links
+    assert np.all(links.weight1[cyl] > 0)
+    # Weights of the interpolation sum to one (a resting wall reflects a uniform population unchanged).
+    np.testing.assert_allclose(links.weight1 + links.weight2, 1.0, atol=1e-12)
+
+
+def test_jets_have_zero_net_flux_and_unit_flux_each():
+    geo = build_geometry(SolverConfig(cells_per_diameter=20))
+    links, unit = geo.links, geo.config.lattice_velocity * geo.n
+    upper = links.jet_term[links.jet_id == 1].sum() / unit
+    lower = links.jet_term[links.jet_id == 2].sum() / unit
+    assert upper == pytest.approx(1.0, abs=1e-12)
+    assert lower == pytest.approx(-1.0, abs=1e-12)
+    assert abs(links.jet_term.sum()) < 1e-12
+
+
+def test_jets_are_mirror_images_and_cover_their_width():
+    geo = build_geometry(SolverConfig(cells_per_diameter=20))
+    links = geo.links
+    up, lo = links.jet_velocity[links.jet_id == 1], links.jet_velocity[links.jet_id == 2]
+    # Mirror image about the cylinder's horizontal axis: same u_x, same (outward) u_y with opposite sign of flux.
+    np.testing.assert_allclose(np.sort(up[:, 0]), np.sort(-lo[:, 0]), atol=1e-12)
+    np.testing.assert_allclose(np.sort(up[:, 1]), np.sort(lo[:, 1]), atol=1e-12)
+    assert np.all(up[:, 1] > 0)  # blowing outwards for Q_1 > 0
+
+
+def test_reference_flux_and_geometry_sizes():
+    geo = build_geometry(SolverConfig(cells_per_diameter=20))
+    assert (geo.nx, geo.ny) == (440, 82)
+    # Q_ref = integral of 6 y (H - y) / H^2 over the diameter centred at y = 2 (H = 4.1).
+    h = 4.1
+    prim = lambda y: 6 * (h * y**2 / 2 - y**3 / 3) / h**2  # noqa: E731
+    assert geo.q_ref == pytest.approx(prim(2.5) - prim(1.5), rel=1e-12)
+    solid_area = geo.solid.sum() / geo.n**2
+    assert solid_area == pytest.approx(math.pi / 4, rel=0.03)
+
+
+def test_centred_geometry_is_mirror_symmetric_and_offset_is_not():
+    assert build_geometry(SolverConfig(cells_per_diameter=10, cylinder_offset=0.0)).mirror_symmetric
+    assert not build_geometry(SolverConfig(cells_per_diameter=10)).mirror_symmetric

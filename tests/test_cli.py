@@ -1,0 +1,38 @@
+import json
+import subprocess
+import sys
+
+import pytest
+
+
+def run_cli(*args, timeout=600):
+    return subprocess.run([sys.executable, "-m", "afc_graph.cli", *args], capture_output=True, text=True,
+                          timeout=timeout)
+
+
+def test_help_lists_commands():
+    out = run_cli("--help")
+    assert out.returncode == 0 and "validate" in out.stdout and "bank" in out.stdout
+
+
+@pytest.mark.slow
+def test_validate_prints_json_with_the_reference_quantities(tmp_path):
+    out = run_cli("validate", "--resolution", "10", "--t-end", "40", "--window", "10", "--no-compile",
+                  "--json", str(tmp_path / "v.json"), "--out", str(tmp_path / "out"), "--quiet")
+    assert out.returncode == 0, out.stderr
+    result = json.loads(out.stdout.strip().splitlines()[-1])
+    for key in ("cells_per_diameter", "mean_cd", "cd_max", "cl_max", "cl_amplitude", "strouhal", "symmetric_cd",
+                "jet_flux_error", "wall_s", "cpu_s"):
+        assert key in result
+    assert json.loads((tmp_path / "v.json").read_text()) == result
+    assert (tmp_path / "out" / "forces.png").stat().st_size > 1000
+    # 10 cells/D is a coarse grid: drag within 15% and Strouhal within 5% of the references.
+    assert result["mean_cd"] == pytest.approx(3.205, rel=0.15)
+    assert result["strouhal"] == pytest.approx(0.300, rel=0.05)
+    assert result["jet_flux_error"] < 0.10
+
+
+def test_bad_resolution_is_a_clear_error():
+    out = run_cli("validate", "--resolution", "2", "--quiet", "--no-compile")
+    assert out.returncode == 2
+    assert "cells_per_diameter" in out.stderr and "allowed" in out.stderr

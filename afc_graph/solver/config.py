@@ -7,7 +7,7 @@ import math
 from dataclasses import dataclass
 
 #: Resolution at which the accuracy bar of docs/validation.md is met.
-DEFAULT_CELLS_PER_DIAMETER = 20
+DEFAULT_CELLS_PER_DIAMETER = 30
 
 
 class ConfigError(ValueError):

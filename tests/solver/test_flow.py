@@ -6,21 +6,32 @@ from afc_graph.solver import CylinderFlow, FlowState, SimulationDiverged, Solver
 from afc_graph.solver.lattice import equilibrium, moments
 
 
-def test_collision_and_streaming_conserve_mass_in_a_closed_box_of_walls():
-    # Empty channel at rest: walls, resting inlet wall, zero-flux outlet at rest -> mass is conserved exactly.
+def test_equilibrium_has_the_moments_it_was_built_from():
+    g = torch.Generator().manual_seed(1)
+    rho = 1 + 0.05 * torch.rand(2, 7, 5, generator=g, dtype=torch.float64)
+    ux, uy = 0.1 * torch.randn(2, 2, 7, 5, generator=g, dtype=torch.float64)
+    r, u, v = moments(equilibrium(rho, ux, uy))
+    torch.testing.assert_close(r, rho, rtol=0, atol=1e-14)
+    torch.testing.assert_close(u, ux, rtol=0, atol=1e-14)
+    torch.testing.assert_close(v, uy, rtol=0, atol=1e-14)
+
+
+def test_walls_and_resting_inlet_conserve_mass_exactly():
+    # Empty channel, inlet at rest, a density bump in the middle: until its sound reaches the outlet
+    # (30 steps carry sound 17 cells; the outlet is 129 cells away), collision, streaming and half-way
+    # bounce-back must conserve mass to round-off.
     flow = CylinderFlow(SolverConfig(cells_per_diameter=6, cylinder=False), dtype=torch.float64)
-    flow._wall_term.zero_()  # inlet at rest
-    g = torch.Generator().manual_seed(0)
-    rho = 1.0 + 0.01 * torch.rand(1, flow.nx, flow.ny, generator=g, dtype=torch.float64)
-    zero = torch.zeros_like(rho)
-    f = equilibrium(rho, zero, zero)
+    flow._wall_term.zero_()
+    x = torch.arange(flow.nx, dtype=torch.float64)[:, None]
+    y = torch.arange(flow.ny, dtype=torch.float64)[None, :]
+    rho = 1 + 0.01 * torch.exp(-((x - 3) ** 2 + (y - 12) ** 2) / 8)  # 3 cells from the inlet; sound reaches inlet and walls
+    zero = torch.zeros(1, flow.nx, flow.ny, dtype=torch.float64)
+    f = equilibrium(rho[None].expand(1, -1, -1), zero, zero)
     state = FlowState(f, torch.zeros(1, dtype=torch.float64), torch.zeros(1, dtype=torch.long))
-    interior_mass = lambda s: s.populations[:, :, :-1].sum()  # noqa: E731 - the outlet column exchanges mass
-    m0 = f.sum()
-    new, _ = flow.advance(state, torch.zeros(1), 1)
-    # One step: everything that left the interior went to the outlet column or came back from walls.
-    assert float((new.populations.sum() - m0).abs()) < 0.02 * float(f[:, :, -1].sum())
-    assert torch.isfinite(interior_mass(new))
+    new, _ = flow.advance(state, torch.zeros(1), 30)
+    assert float(new.populations[:, :, -1].sub(f[:, :, -1]).abs().max()) < 1e-15  # nothing reached the outlet
+    assert float((new.populations.sum() - f.sum()).abs()) < 1e-10
+    assert float((new.populations - f).abs().max()) > 1e-5  # the bump did spread
 
 
 def test_poiseuille_profile_in_empty_channel():

@@ -137,9 +137,10 @@ def generate(config: SolverConfig, settings: BankSettings | None = None, device=
     ``progress(stage, t, t_total)`` is called after every simulated t*.
     """
     settings = settings or BankSettings()
-    if config.symmetric or not config.cylinder:
-        raise ValueError("bank generation needs the shedding case: SolverConfig.symmetric must be false "
-                         "and SolverConfig.cylinder true")
+    if not config.cylinder:
+        raise ValueError("bank generation needs a cylinder: SolverConfig.cylinder must be true")
+    if config.symmetric:
+        return _steady_bank(config, settings, device, progress)
     flow = CylinderFlow(config, device=device, compile=compile)
     state = flow.initial_state(1)
     zero = torch.zeros(1, device=flow.device)
@@ -194,21 +195,37 @@ def generate(config: SolverConfig, settings: BankSettings | None = None, device=
     )
 
 
-def symmetric_drag(config: SolverConfig, duration: float, device="cpu", progress=None) -> float:
-    """Steady drag of the symmetric half-domain case at ``config``'s resolution (mean of the last 10%)."""
-    sym = CylinderFlow(dataclasses.replace(config, symmetric=True), device=device)
-    state = sym.initial_state(1)
-    zero = torch.zeros(1, device=sym.device)
+def _steady_bank(config: SolverConfig, settings: BankSettings, device, progress) -> StartBank:
+    """The symmetric case has no shedding: every phase holds the same steady state."""
+    flow = CylinderFlow(config, device=device)
+    state, drag = _run_steady(flow, settings.symmetric_time, progress)
+    n = settings.n_phases
+    stats = {"mean_cd": drag, "cd_max": drag, "cd_amplitude": 0.0, "cl_max": 0.0, "cl_amplitude": 0.0,
+             "mean_cl": 0.0, "strouhal": float("nan")}
+    states = state.populations[0].float().cpu().expand(n, -1, -1, -1).contiguous()
+    return StartBank(config, settings, states, torch.zeros(n), torch.arange(n) / n, stats, drag,
+                     torch.tensor([[drag], [0.0]], dtype=torch.float32))
+
+
+def _run_steady(flow: CylinderFlow, duration: float, progress=None):
+    state = flow.initial_state(1)
+    zero = torch.zeros(1, device=flow.device)
     t, tail = 0.0, []
     while t < duration - 1e-9:
         chunk = min(1.0, duration - t)
-        state, rec = sym.advance(state, zero, config.steps_for(chunk))
+        state, rec = flow.advance(state, zero, flow.config.steps_for(chunk))
         t += chunk
         if t >= 0.9 * duration:
             tail.append(rec.drag[0].cpu())
         if progress:
             progress("symmetric", t, duration)
-    return float(torch.cat(tail).double().mean())
+    return state, float(torch.cat(tail).double().mean())
+
+
+def symmetric_drag(config: SolverConfig, duration: float, device="cpu", progress=None) -> float:
+    """Steady drag of the symmetric half-domain case at ``config``'s resolution (mean of the last 10%)."""
+    sym = CylinderFlow(dataclasses.replace(config, symmetric=True), device=device)
+    return _run_steady(sym, duration, progress)[1]
 
 
 # ---------------------------------------------------------------------- storage

@@ -65,7 +65,7 @@ def test_cache_key_depends_on_config_and_settings():
     a = bank_mod.bank_path(SolverConfig(cells_per_diameter=10))
     assert a != bank_mod.bank_path(SolverConfig(cells_per_diameter=10, cylinder_offset=0.0))
     assert a != bank_mod.bank_path(SolverConfig(cells_per_diameter=10), BankSettings(warmup=10.0))
-    assert a.parent.name == "cache"  # AFC_GRAPH_CACHE from conftest
+    assert a.parent.name.startswith("bank-cache")  # AFC_GRAPH_CACHE from conftest
 
 
 @pytest.mark.slow

@@ -1,0 +1,395 @@
+"""Scenario files: one TOML file describes a whole experiment.
+
+Sections: ``[flow]``, ``[jets]``, ``[episode]``, ``[probes]`` (with ``[[probes.groups]]``),
+``[graph]``, ``[observation]``, ``[reward]``, ``[bank]``; top-level ``name`` and
+``description``. Every section and field has a default, so a file only states what
+differs. Loading validates everything and raises :class:`ScenarioError` naming the
+file, the field and what is allowed. See ``docs/scenarios.md``.
+
+Example::
+
+    >>> from afc_graph import load_scenario
+    >>> sc = load_scenario("cylinder11", t_end=2.0)
+    >>> sc.layout().num_probes, sc.episode.t_end
+    (11, 2.0)
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import sys
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import layouts
+from .graphs import CONNECTIVITIES, ProbeGraph, build_graph
+from .solver import ConfigError, SolverConfig
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+SCENARIO_DIR = Path(__file__).resolve().parent.parent / "scenarios"
+PROBE_KINDS = {
+    "points": {"coords": list},
+    "grid": {"x": list, "y": list},
+    "ring": {"radius": float, "count": int, "start_deg": float},
+    "random": {"count": int, "seed": int, "x_range": list, "y_range": list, "min_radius": float,
+               "min_spacing": float},
+    "rabault151": {},
+}
+
+
+class ScenarioError(ValueError):
+    """A scenario file or override is invalid; the message names the file and the field."""
+
+
+@dataclass(frozen=True)
+class FlowSpec:
+    """Flow and discretisation (see :class:`afc_graph.solver.SolverConfig`)."""
+
+    cells_per_diameter: int = 10
+    reynolds: float = 100.0
+    cylinder_offset: float = 0.05
+    symmetric: bool = False
+    lattice_velocity: float = 0.05
+
+
+@dataclass(frozen=True)
+class JetSpec:
+    """Jets: angular width, maximum |Q| as a fraction of Q_ref, smoothing time constant in t*."""
+
+    width_deg: float = 10.0
+    max_strength: float = 0.067
+    time_constant: float = 0.05
+
+
+@dataclass(frozen=True)
+class EpisodeSpec:
+    """Control interval and episode length in t*; bank phases episodes may start from."""
+
+    control_interval: float = 0.25
+    t_end: float = 20.0
+    start_phases: tuple = (0, 1, 2, 3, 4, 5, 6, 7)
+
+
+@dataclass(frozen=True)
+class ProbeSpec:
+    """Probe groups (concatenated in order), the frame they are stated in, duplicate policy."""
+
+    groups: tuple = ()
+    frame_angle_deg: float = 0.0
+    allow_duplicates: bool = False
+
+
+@dataclass(frozen=True)
+class GraphSpec:
+    """Connectivity: ``edges`` (explicit list), ``knn`` (k), ``radius`` (radius) or ``delaunay``."""
+
+    connectivity: str = "knn"
+    k: int = 4
+    radius: float = 1.0
+    edges: tuple = ()
+
+
+@dataclass(frozen=True)
+class ObservationSpec:
+    """Node features and the pressure normalisation ``(p - p_ref) / pressure_scale``.
+
+    ``pressure_reference``: ``"outlet"`` (p_ref = 0, the outlet pressure) or
+    ``"uncontrolled_mean"`` (p_ref = the probe's mean pressure over the bank's states).
+    """
+
+    features: tuple = ("pressure", "position")
+    pressure_reference: str = "outlet"
+    pressure_scale: float = 1.0
+
+
+@dataclass(frozen=True)
+class RewardSpec:
+    """``relative_drag`` (the paper's) or ``rabault`` (``-<C_D> - alpha |<C_L>|``).
+
+    ``cd_uncontrolled`` and ``cd_min`` are numbers or ``"bank"`` (the bank's uncontrolled
+    mean drag and symmetric-case drag at the scenario's resolution).
+    """
+
+    kind: str = "relative_drag"
+    alpha: float = 0.2
+    ema_time: float = 0.25
+    cd_uncontrolled: typing.Union[float, str] = "bank"
+    cd_min: typing.Union[float, str] = "bank"
+
+
+@dataclass(frozen=True)
+class BankSpec:
+    """Start-state bank generation (see :class:`afc_graph.solver.bank.BankSettings`)."""
+
+    warmup: float = 50.0
+    stats_window: float = 20.0
+    symmetric_time: float = 40.0
+
+
+SECTIONS = {"flow": FlowSpec, "jets": JetSpec, "episode": EpisodeSpec, "probes": ProbeSpec, "graph": GraphSpec,
+            "observation": ObservationSpec, "reward": RewardSpec, "bank": BankSpec}
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    description: str = ""
+    flow: FlowSpec = field(default_factory=FlowSpec)
+    jets: JetSpec = field(default_factory=JetSpec)
+    episode: EpisodeSpec = field(default_factory=EpisodeSpec)
+    probes: ProbeSpec = field(default_factory=ProbeSpec)
+    graph: GraphSpec = field(default_factory=GraphSpec)
+    observation: ObservationSpec = field(default_factory=ObservationSpec)
+    reward: RewardSpec = field(default_factory=RewardSpec)
+    bank: BankSpec = field(default_factory=BankSpec)
+    source: str = "<inline>"
+
+    def solver_config(self) -> SolverConfig:
+        f, j = self.flow, self.jets
+        return SolverConfig(cells_per_diameter=f.cells_per_diameter, reynolds=f.reynolds,
+                            lattice_velocity=f.lattice_velocity, cylinder_offset=f.cylinder_offset,
+                            symmetric=f.symmetric, jet_width_deg=j.width_deg, jet_time_constant=j.time_constant)
+
+    def layout(self) -> layouts.ProbeLayout:
+        """The probe layout in its stated frame."""
+        parts = [_probe_group(g) for g in self.probes.groups]
+        combined = layouts.combine(*parts)
+        return layouts.ProbeLayout(combined.positions, self.probes.frame_angle_deg)
+
+    def probe_graph(self, layout: layouts.ProbeLayout | None = None) -> ProbeGraph:
+        layout = layout or self.layout()
+        g = self.graph
+        return build_graph(layout.flow_aligned(), g.connectivity, edges=g.edges, k=g.k, radius=g.radius)
+
+    def to_dict(self) -> dict:
+        out = dataclasses.asdict(self)
+        out.pop("source")
+        return out
+
+
+def _probe_group(group: dict) -> layouts.ProbeLayout:
+    kind = group["kind"]
+    args = {k: v for k, v in group.items() if k != "kind"}
+    if kind == "points":
+        return layouts.points(args["coords"])
+    if kind == "grid":
+        return layouts.grid(args["x"], args["y"])
+    if kind == "ring":
+        return layouts.ring(args["radius"], args["count"], args.get("start_deg", 0.0))
+    if kind == "random":
+        return layouts.random_layout(**args)
+    return layouts.rabault151()
+
+
+# ---------------------------------------------------------------------- loading
+def available_scenarios() -> list[str]:
+    return sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
+
+
+def load_scenario(name_or_path="cylinder11", **overrides) -> Scenario:
+    """Load a shipped scenario by name, or a TOML file by path, then apply ``overrides``.
+
+    Overrides are ``section={field: value}`` tables or bare field names that occur in
+    exactly one section (``t_end=2.0``, ``cells_per_diameter=12``).
+    """
+    path = Path(name_or_path)
+    if path.suffix != ".toml" and not path.exists():
+        path = SCENARIO_DIR / f"{name_or_path}.toml"
+    if not path.exists():
+        raise ScenarioError(f"scenario {name_or_path!r} not found; shipped scenarios: "
+                            f"{', '.join(available_scenarios())}, or give a path to a .toml file")
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{path}: not valid TOML ({exc})") from exc
+    return scenario_from_dict(data, source=str(path), overrides=overrides)
+
+
+def scenario_from_dict(data: dict, source: str = "<inline>", overrides: dict | None = None) -> Scenario:
+    data = {k: (dict(v) if isinstance(v, dict) else v) for k, v in data.items()}
+    for key, value in (overrides or {}).items():
+        if key in SECTIONS:
+            if not isinstance(value, dict):
+                raise ScenarioError(f"{source}: override {key}=...: a table of fields is expected")
+            data.setdefault(key, {}).update(value)
+            continue
+        owners = [s for s, cls in SECTIONS.items() if key in {f.name for f in dataclasses.fields(cls)}]
+        if len(owners) != 1:
+            raise ScenarioError(f"{source}: override {key!r} is {'ambiguous' if owners else 'unknown'}; use "
+                                f"section={{field: value}} with a section of {sorted(SECTIONS)}")
+        data.setdefault(owners[0], {})[key] = value
+    top = {"name", "description", *SECTIONS}
+    unknown = sorted(set(data) - top)
+    if unknown:
+        raise ScenarioError(f"{source}: unknown top-level key(s) {unknown}; allowed: {sorted(top)}")
+    name = data.get("name", Path(source).stem)
+    if not isinstance(name, str) or not name:
+        raise ScenarioError(f"{source}: name: got {name!r}; allowed: a non-empty string")
+    sections = {}
+    for sec, cls in SECTIONS.items():
+        table = data.get(sec, {})
+        if not isinstance(table, dict):
+            raise ScenarioError(f"{source}: [{sec}] must be a table, got {type(table).__name__}")
+        sections[sec] = _build(cls, table, f"{source}: [{sec}]")
+    scenario = Scenario(name=name, description=str(data.get("description", "")), source=source, **sections)
+    _validate(scenario)
+    return scenario
+
+
+def _build(cls, table: dict, where: str):
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    hints = typing.get_type_hints(cls)
+    unknown = sorted(set(table) - set(fields))
+    if unknown:
+        raise ScenarioError(f"{where}: unknown field(s) {unknown}; allowed: {sorted(fields)}")
+    values = {}
+    for key, value in table.items():
+        values[key] = _coerce(value, hints[key], f"{where}.{key}")
+    return cls(**values)
+
+
+def _coerce(value, hint, where):
+    def fail(allowed):
+        raise ScenarioError(f"{where}: got {value!r} ({type(value).__name__}); allowed: {allowed}")
+
+    if hint is bool:
+        return value if isinstance(value, bool) else fail("true or false")
+    if hint is int:
+        return value if isinstance(value, int) and not isinstance(value, bool) else fail("an integer")
+    if hint is float:
+        if isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value):
+            return float(value)
+        fail("a finite number")
+    if hint is str:
+        return value if isinstance(value, str) else fail("a string")
+    if hint is tuple:
+        if isinstance(value, (list, tuple)):
+            return tuple(tuple(v) if isinstance(v, list) else v for v in value)
+        fail("an array")
+    if typing.get_origin(hint) is typing.Union:
+        if isinstance(value, str):
+            return value
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            return float(value)
+        fail('a number or "bank"')
+    return value  # pragma: no cover
+
+
+def _err(sc: Scenario, field_name: str, got, allowed: str):
+    raise ScenarioError(f"{sc.source}: {field_name}: got {got!r}; allowed: {allowed}")
+
+
+def _validate(sc: Scenario) -> None:
+    try:
+        config = sc.solver_config()
+    except ConfigError as exc:
+        field_name = str(exc).split(":")[0].replace("SolverConfig.", "")
+        section = "jets" if field_name.startswith("jet_") else "flow"
+        raise ScenarioError(f"{sc.source}: [{section}] {exc}") from exc
+    j, e, r, o, g = sc.jets, sc.episode, sc.reward, sc.observation, sc.graph
+    if not 0.0 <= j.max_strength <= 0.5:
+        _err(sc, "jets.max_strength", j.max_strength, "a fraction of Q_ref in [0, 0.5] (paper: 0.067)")
+    if sc.flow.symmetric and j.max_strength != 0.0:
+        _err(sc, "jets.max_strength", j.max_strength, "0 when flow.symmetric = true (the half domain holds one jet)")
+    if e.control_interval <= 0 or e.control_interval < config.dt:
+        _err(sc, "episode.control_interval", e.control_interval, f"a number >= the solver step {config.dt:g}")
+    if not e.t_end >= e.control_interval:
+        _err(sc, "episode.t_end", e.t_end, f"a number >= control_interval ({e.control_interval})")
+    phases = e.start_phases
+    if not phases or any(not isinstance(p, int) or isinstance(p, bool) or not 0 <= p < 8 for p in phases):
+        _err(sc, "episode.start_phases", list(phases), "a non-empty list of integers in 0..7")
+    for key, v in (("bank.warmup", sc.bank.warmup), ("bank.stats_window", sc.bank.stats_window),
+                   ("bank.symmetric_time", sc.bank.symmetric_time), ("reward.ema_time", r.ema_time),
+                   ("observation.pressure_scale", o.pressure_scale)):
+        if not v > 0:
+            _err(sc, key, v, "a positive number")
+    if r.kind not in ("relative_drag", "rabault"):
+        _err(sc, "reward.kind", r.kind, '"relative_drag" or "rabault"')
+    if not 0 <= r.alpha <= 10:
+        _err(sc, "reward.alpha", r.alpha, "a number in [0, 10]")
+    for key in ("cd_uncontrolled", "cd_min"):
+        v = getattr(r, key)
+        if isinstance(v, str) and v != "bank" or isinstance(v, float) and not 0 < v < 20:
+            _err(sc, f"reward.{key}", v, '"bank" or a drag coefficient in (0, 20)')
+    if isinstance(r.cd_uncontrolled, float) and isinstance(r.cd_min, float) and r.cd_min >= r.cd_uncontrolled:
+        _err(sc, "reward.cd_min", r.cd_min, f"a value below reward.cd_uncontrolled ({r.cd_uncontrolled})")
+    allowed_features = ("pressure", "position")
+    if not o.features or any(f not in allowed_features for f in o.features) or len(set(o.features)) != len(o.features):
+        _err(sc, "observation.features", list(o.features), f"a list of distinct names from {list(allowed_features)}")
+    if o.pressure_reference not in ("outlet", "uncontrolled_mean"):
+        _err(sc, "observation.pressure_reference", o.pressure_reference, '"outlet" or "uncontrolled_mean"')
+    if g.connectivity not in CONNECTIVITIES:
+        _err(sc, "graph.connectivity", g.connectivity, ", ".join(map(repr, CONNECTIVITIES)))
+    _validate_probes(sc, config)
+
+
+def _validate_probes(sc: Scenario, config: SolverConfig) -> None:
+    if not sc.probes.groups:
+        _err(sc, "probes.groups", [], "at least one [[probes.groups]] table")
+    for i, group in enumerate(sc.probes.groups):
+        where = f"probes.groups[{i}]"
+        if not isinstance(group, dict):
+            _err(sc, where, group, "a table with a 'kind'")
+        kind = group.get("kind")
+        if kind not in PROBE_KINDS:
+            _err(sc, f"{where}.kind", kind, ", ".join(map(repr, PROBE_KINDS)))
+        spec = PROBE_KINDS[kind]
+        required = {k for k in spec if k not in ("start_deg", "x_range", "y_range", "min_radius", "min_spacing")}
+        extra = sorted(set(group) - set(spec) - {"kind"})
+        missing = sorted(required - set(group))
+        if extra or missing:
+            _err(sc, where, sorted(group), f"kind {kind!r} takes {sorted(spec) or 'no fields'}"
+                 + (f"; missing {missing}" if missing else "") + (f"; unknown {extra}" if extra else ""))
+        for key, typ in spec.items():
+            if key in group:
+                v = group[key]
+                ok = isinstance(v, list) if typ is list else (
+                    isinstance(v, (int, float)) and not isinstance(v, bool) if typ is float else
+                    isinstance(v, int) and not isinstance(v, bool))
+                if not ok:
+                    _err(sc, f"{where}.{key}", v, {list: "an array", float: "a number", int: "an integer"}[typ])
+        try:
+            part = _probe_group(group)
+        except (ValueError, TypeError) as exc:
+            raise ScenarioError(f"{sc.source}: {where}: {exc}") from exc
+        if part.num_probes == 0:
+            _err(sc, where, group, "a group with at least one probe")
+    layout = sc.layout()
+    pos = layout.flow_aligned()
+    # Absolute positions: cylinder centre 2 D from the inlet, cylinder_offset below the centreline.
+    h = config.height / 2 if config.symmetric else config.height
+    yc = config.height / 2 if config.symmetric else config.height / 2 - config.cylinder_offset
+    xa, ya = config.cylinder_x + pos[:, 0], yc + pos[:, 1]
+    margin = 1.0 / config.cells_per_diameter
+    for k in range(len(pos)):
+        if np.hypot(*pos[k]) <= 0.5 + margin:
+            _err(sc, f"probes (probe {k} at {tuple(pos[k])})", float(np.hypot(*pos[k])),
+                 f"probes outside the cylinder: distance from its centre > 0.5 + one cell ({0.5 + margin:g})")
+        if not (margin <= xa[k] <= config.length - config.sponge_length and margin <= ya[k] <= h - margin):
+            _err(sc, f"probes (probe {k} at {tuple(pos[k])})", (float(xa[k]), float(ya[k])),
+                 f"inside the channel and upstream of the outlet sponge: x in [{margin:g}, "
+                 f"{config.length - config.sponge_length:g}], y in [{margin:g}, {h - margin:g}] from the "
+                 "inlet / bottom wall")
+    if not sc.probes.allow_duplicates:
+        d = np.hypot(*(pos[:, None, :] - pos[None, :, :]).transpose(2, 0, 1))
+        np.fill_diagonal(d, np.inf)
+        if (d < 1e-9).any():
+            a, b = np.argwhere(d < 1e-9)[0]
+            _err(sc, "probes", f"probes {a} and {b} both at {tuple(pos[a])}",
+                 "distinct positions (or probes.allow_duplicates = true)")
+    try:
+        graph = sc.probe_graph(layout)
+    except ValueError as exc:
+        raise ScenarioError(f"{sc.source}: graph: {exc}") from exc
+    if len(graph.edges) == 0:
+        _err(sc, "graph", "no edges", "a graph with at least one edge")
+    if not graph.is_connected():
+        _err(sc, "graph", "a disconnected graph", "a connected graph (raise graph.k or graph.radius, add edges)")

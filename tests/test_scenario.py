@@ -1,0 +1,90 @@
+from pathlib import Path
+
+import pytest
+
+from afc_graph import ScenarioError, available_scenarios, load_scenario
+
+REQUIRED = {"cylinder11", "rabault151", "wake9", "ring", "cylinder11_centred", "symmetric", "random11"}
+
+
+def test_required_scenarios_ship():
+    assert REQUIRED <= set(available_scenarios())
+
+
+@pytest.mark.parametrize("name", available_scenarios())
+def test_every_scenario_loads(name):
+    sc = load_scenario(name)
+    assert sc.name == name
+    assert sc.probe_graph().is_connected()
+    sc.solver_config()
+
+
+def test_overrides_by_field_and_by_section():
+    sc = load_scenario("cylinder11", t_end=2.0, flow={"cells_per_diameter": 12})
+    assert sc.episode.t_end == 2.0 and sc.flow.cells_per_diameter == 12
+    with pytest.raises(ScenarioError, match="override 'nonsense' is unknown"):
+        load_scenario("cylinder11", nonsense=1)
+    with pytest.raises(ScenarioError, match="not found; shipped scenarios"):
+        load_scenario("no_such_scenario")
+
+
+BASE = """
+name = "t"
+[[probes.groups]]
+kind = "grid"
+x = [0.75, 1.5, 3.5]
+y = [-1.0, 0.0, 1.0]
+"""
+
+# (TOML added to BASE or replacing it, the field the error must name)
+MISTAKES = [
+    ("[flow]\ncells_per_diameter = 2.5\n", "flow].cells_per_diameter"),
+    ("[flow]\ncells_per_diameter = 2\n", "cells_per_diameter"),
+    ("[flow]\nreynods = 100\n", "unknown field(s) ['reynods']"),
+    ("[flow]\nsymmetric = \"no\"\n", "flow].symmetric"),
+    ("[flow]\ncylinder_offset = 3.0\n", "cylinder_offset"),
+    ("[jets]\nmax_strength = 2.0\n", "jets.max_strength"),
+    ("[jets]\ntime_constant = -1.0\n", "jet_time_constant"),
+    ("[episode]\ncontrol_interval = 0.0\n", "episode.control_interval"),
+    ("[episode]\nt_end = 0.1\n", "episode.t_end"),
+    ("[episode]\nstart_phases = [0, 9]\n", "episode.start_phases"),
+    ("[reward]\nkind = \"lift\"\n", "reward.kind"),
+    ("[reward]\ncd_uncontrolled = 2.0\ncd_min = 2.5\n", "reward.cd_min"),
+    ("[reward]\ncd_min = \"bnak\"\n", "reward.cd_min"),
+    ("[observation]\nfeatures = [\"pressure\", \"velocity\"]\n", "observation.features"),
+    ("[observation]\npressure_reference = \"inlet\"\n", "observation.pressure_reference"),
+    ("[graph]\nconnectivity = \"full\"\n", "graph.connectivity"),
+    ("[graph]\nconnectivity = \"radius\"\nradius = 0.1\n", "graph"),
+    ("[graph]\nconnectivity = \"edges\"\nedges = [[0, 1], [2, 3]]\n", "disconnected"),
+    ("[graph]\nconnectivity = \"edges\"\nedges = [[0, 42]]\n", "edge list refers to probe 42"),
+    ("[[probes.groups]]\nkind = \"points\"\ncoords = [[0.1, 0.1]]\n", "outside the cylinder"),
+    ("[[probes.groups]]\nkind = \"points\"\ncoords = [[1.0, 3.0]]\n", "inside the channel"),
+    ("[[probes.groups]]\nkind = \"points\"\ncoords = [[0.75, 1.0]]\n", "distinct positions"),
+    ("[[probes.groups]]\nkind = \"spiral\"\n", "probes.groups[1].kind"),
+    ("[[probes.groups]]\nkind = \"ring\"\nradius = 1.0\n", "missing ['count']"),
+    ("[[probes.groups]]\nkind = \"ring\"\nradius = 1.0\ncount = \"six\"\n", "probes.groups[1].count"),
+    ("colour = \"red\"\n", "unknown top-level key(s) ['colour']"),
+    ("[flow]\nsymmetric = true\n", "jets.max_strength"),
+    ("[flow\n", "not valid TOML"),
+]
+
+
+@pytest.mark.parametrize("extra, field", MISTAKES)
+def test_bad_scenarios_get_a_clear_error_naming_the_field(tmp_path, extra, field):
+    path = tmp_path / "bad.toml"
+    text = BASE.replace('name = "t"\n', 'name = "t"\n' + extra) if extra.startswith(("colour",)) else BASE + extra
+    path.write_text(text)
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(path)
+    message = str(info.value)
+    assert field in message, message
+    assert str(path) in message
+    assert "allowed" in message or "not valid TOML" in message or "not found" in message
+
+
+def test_relative_path_resolution_and_resolved_config_round_trip(tmp_path):
+    path = tmp_path / "mine.toml"
+    path.write_text(BASE)
+    sc = load_scenario(str(path))
+    assert Path(sc.source) == path
+    assert sc.to_dict()["probes"]["groups"][0]["kind"] == "grid"

@@ -371,10 +371,10 @@ def _validate_probes(sc: Scenario, config: SolverConfig) -> None:
     margin = 1.0 / config.cells_per_diameter
     for k in range(len(pos)):
         if np.hypot(*pos[k]) <= 0.5 + margin:
-            _err(sc, f"probes (probe {k} at {tuple(pos[k])})", float(np.hypot(*pos[k])),
+            _err(sc, f"probes (probe {k} at {_xy(pos[k])})", round(float(np.hypot(*pos[k])), 4),
                  f"probes outside the cylinder: distance from its centre > 0.5 + one cell ({0.5 + margin:g})")
         if not (margin <= xa[k] <= config.length - config.sponge_length and margin <= ya[k] <= h - margin):
-            _err(sc, f"probes (probe {k} at {tuple(pos[k])})", (float(xa[k]), float(ya[k])),
+            _err(sc, f"probes (probe {k} at {_xy(pos[k])})", _xy((xa[k], ya[k])),
                  f"inside the channel and upstream of the outlet sponge: x in [{margin:g}, "
                  f"{config.length - config.sponge_length:g}], y in [{margin:g}, {h - margin:g}] from the "
                  "inlet / bottom wall")
@@ -383,7 +383,7 @@ def _validate_probes(sc: Scenario, config: SolverConfig) -> None:
         np.fill_diagonal(d, np.inf)
         if (d < 1e-9).any():
             a, b = np.argwhere(d < 1e-9)[0]
-            _err(sc, "probes", f"probes {a} and {b} both at {tuple(pos[a])}",
+            _err(sc, "probes", f"probes {a} and {b} both at {_xy(pos[a])}",
                  "distinct positions (or probes.allow_duplicates = true)")
     try:
         graph = sc.probe_graph(layout)
@@ -393,3 +393,7 @@ def _validate_probes(sc: Scenario, config: SolverConfig) -> None:
         _err(sc, "graph", "no edges", "a graph with at least one edge")
     if not graph.is_connected():
         _err(sc, "graph", "a disconnected graph", "a connected graph (raise graph.k or graph.radius, add edges)")
+
+
+def _xy(p) -> str:
+    return f"({float(p[0]):g}, {float(p[1]):g})"

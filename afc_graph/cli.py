@@ -54,10 +54,8 @@ def _cmd_bank(args) -> int:
     return 0
 
 
-def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="afc-graph", description="Jet-controlled cylinder flow control with graphs.")
-    sub = p.add_subparsers(dest="command", required=True)
-
+def add_solver_commands(sub) -> None:
+    """The solver's subcommands (``validate``, ``bank``) on an argparse subparsers object."""
     v = sub.add_parser("validate", help="run the uncontrolled, symmetric and jet-flux validation cases",
                        description="Run the uncontrolled case (statistics over the last --window t* of --t-end), "
                                    "the symmetric steady case and a jet-flux measurement; print one JSON object.")
@@ -70,17 +68,22 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--out", help="directory for validation.json and the C_D/C_L figure")
     v.add_argument("--reference", default=None, help="reference CSV (t, cd, cl) drawn in the figure")
     v.add_argument("--cache", action="store_true", help="store the start-state bank made on the way in the cache")
-    _common(v)
+    common_flags(v)
     v.set_defaults(func=_cmd_validate)
 
     b = sub.add_parser("bank", help="generate (or load) the cached start-state bank for a resolution")
     b.add_argument("--resolution", type=int, default=DEFAULT_CELLS_PER_DIAMETER)
-    _common(b)
+    common_flags(b)
     b.set_defaults(func=_cmd_bank)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="afc-graph", description="Jet-controlled cylinder flow control with graphs.")
+    add_solver_commands(p.add_subparsers(dest="command", required=True))
     return p
 
 
-def _common(p: argparse.ArgumentParser) -> None:
+def common_flags(p: argparse.ArgumentParser) -> None:
     p.add_argument("--device", default="cpu", help="torch device (default cpu)")
     p.add_argument("--compile", action=argparse.BooleanOptionalAction, default=True,
                    help="torch.compile the solver step (default on; eager fallback if unavailable)")
@@ -89,8 +92,8 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
 
 
-def main(argv=None) -> int:
-    args = build_parser().parse_args(argv)
+def main(argv=None, parser: argparse.ArgumentParser | None = None) -> int:
+    args = (parser or build_parser()).parse_args(argv)
     try:
         return args.func(args)
     except (ValueError, RuntimeError) as exc:

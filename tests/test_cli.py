@@ -6,7 +6,7 @@ import pytest
 
 
 def run_cli(*args, timeout=600):
-    return subprocess.run([sys.executable, "-m", "afc_graph.cli", *args], capture_output=True, text=True,
+    return subprocess.run([sys.executable, "-m", "agents.cli", *args], capture_output=True, text=True,
                           timeout=timeout)
 
 

@@ -1,0 +1,121 @@
+"""Greedy evaluation of a trained policy against the uncontrolled and symmetric baselines (SPEC.md section 7).
+
+Writes ``evaluation.json`` and ``evaluation.md`` (mean, oscillation amplitude and improvement factors r_D, r_F
+over t* in [10, 20] and [50, 100]) and the figures ``timeseries.png``, ``flowfield.png``, ``training.png``.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import torch
+
+import afc_graph
+from afc_graph.statistics import improvement_factor, oscillation_amplitude
+
+from .policies import to_env_action
+from .ppo import load_checkpoint, policy_from_checkpoint
+
+WINDOWS = ((10.0, 20.0), (50.0, 100.0))
+
+
+def rollout(env, policy, t_end: float, phase: int = 0, field_window=(50.0, 100.0)):
+    """Greedy closed loop in flow 0 and the uncontrolled flow in flow 1 of a 2-flow env, from bank ``phase``.
+
+    Returns per-step series ``t, cd (2, T), cl (2, T), q (2, T)`` and the instantaneous and time-averaged
+    velocity fields of the controlled flow.
+    """
+    env.reset_at([0, 1], [phase, phase])
+    steps = round(t_end / env.scenario.episode.control_interval)
+    series = {"cd": [], "cl": [], "q": []}
+    mean_u = None
+    count = 0
+    for k in range(steps):
+        obs = env.observe()
+        with torch.no_grad():
+            mean_action = torch.sigmoid(policy(obs[:1], env.edge_index)) if policy is not None else torch.full((1,), .5)
+        command = torch.cat([to_env_action(mean_action), torch.zeros(1)])
+        _, _, _, _, info = env.step(command)
+        rec = info["record"]
+        series["cd"].append(rec.drag.cpu())
+        series["cl"].append(rec.lift.cpu())
+        series["q"].append(rec.jet_strength.cpu() / env.flow.geometry.q_ref)
+        t_now = float(info["time"][0])
+        if field_window[0] <= t_now <= field_window[1] or (k == steps - 1 and mean_u is None):
+            _, ux, uy = env.flow.macroscopic(env.state)
+            u = torch.stack([ux[0], uy[0]])
+            mean_u = u if mean_u is None else mean_u + u
+            count += 1
+    cd, cl, q = (torch.cat(series[k], dim=1).double().numpy() for k in ("cd", "cl", "q"))
+    t = np.arange(1, cd.shape[1] + 1) * env.flow.config.dt
+    _, ux, uy = env.flow.macroscopic(env.state)
+    return {"t": t, "cd": cd, "cl": cl, "q": q, "u_now": torch.stack([ux[0], uy[0]]).numpy(),
+            "u_mean": (mean_u / count).numpy()}
+
+
+def statistics_table(res, symmetric_cd: float) -> dict:
+    t = res["t"]
+    cf = np.hypot(res["cd"], res["cl"])
+    table = {}
+    for lo, hi in WINDOWS:
+        m = (t >= lo) & (t <= hi)
+        if m.sum() < 10:
+            continue
+        row = {}
+        for name, idx in (("controlled", 0), ("uncontrolled", 1)):
+            row[name] = {
+                "mean_cd": float(res["cd"][idx, m].mean()), "amp_cd": oscillation_amplitude(res["cd"][idx, m]),
+                "mean_cl": float(res["cl"][idx, m].mean()), "amp_cl": oscillation_amplitude(res["cl"][idx, m]),
+                "mean_cf": float(cf[idx, m].mean()), "amp_cf": oscillation_amplitude(cf[idx, m]),
+                "mean_q": float(res["q"][idx, m].mean()), "amp_q": oscillation_amplitude(res["q"][idx, m]),
+            }
+        row["symmetric"] = {"mean_cd": symmetric_cd, "mean_cf": symmetric_cd}
+        c, u = row["controlled"], row["uncontrolled"]
+        row["r_D"] = improvement_factor(u["mean_cd"], c["mean_cd"], symmetric_cd)
+        row["r_F"] = improvement_factor(u["mean_cf"], c["mean_cf"], symmetric_cd)
+        row["drag_reduction_percent"] = 100 * (u["mean_cd"] - c["mean_cd"]) / u["mean_cd"]
+        table[f"t{lo:g}-{hi:g}"] = row
+    return table
+
+
+def markdown(table: dict, title: str) -> str:
+    lines = [f"# {title}", ""]
+    for window, row in table.items():
+        c, u = row["controlled"], row["uncontrolled"]
+        lines += [f"## t* in [{window[1:].replace('-', ', ')}]", "",
+                  "| case | <C_D> | C_D amp. | <C_L> | C_L amp. | <C_F> | <Q/Q_ref> |", "|---|---|---|---|---|---|---|",
+                  f"| uncontrolled | {u['mean_cd']:.4f} | {u['amp_cd']:.4f} | {u['mean_cl']:+.4f} | {u['amp_cl']:.4f} | "
+                  f"{u['mean_cf']:.4f} | {u['mean_q']:+.4f} |",
+                  f"| controlled | {c['mean_cd']:.4f} | {c['amp_cd']:.4f} | {c['mean_cl']:+.4f} | {c['amp_cl']:.4f} | "
+                  f"{c['mean_cf']:.4f} | {c['mean_q']:+.4f} |",
+                  f"| symmetric | {row['symmetric']['mean_cd']:.4f} | 0 | 0 | 0 | {row['symmetric']['mean_cf']:.4f} | 0 |",
+                  "", f"r_D = {row['r_D']:+.3f}, r_F = {row['r_F']:+.3f}, drag reduction "
+                  f"{row['drag_reduction_percent']:.2f}% of the uncontrolled mean", ""]
+    return "\n".join(lines)
+
+
+def evaluate(checkpoint, out_dir, t_end: float = 100.0, phase: int = 0, device="cpu", cache_dir=None,
+             compile: bool = False) -> dict:
+    ckpt = load_checkpoint(checkpoint)
+    policy, scenario, cfg = policy_from_checkpoint(ckpt, device=device)
+    env = afc_graph.make_env(scenario, num_envs=2, device=device, cache_dir=cache_dir, compile=compile)
+    res = rollout(env, policy, t_end, phase)
+    table = statistics_table(res, env.bank.symmetric_cd)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    summary = {"checkpoint": str(checkpoint), "policy": cfg.policy, "scenario": scenario.name,
+               "cells_per_diameter": scenario.flow.cells_per_diameter, "t_end": t_end, "phase": phase,
+               "training_t_end": scenario.episode.t_end, "iterations": int(ckpt["iteration"]), "windows": table}
+    (out / "evaluation.json").write_text(json.dumps(summary, indent=2))
+    (out / "evaluation.md").write_text(markdown(table, f"{cfg.policy.upper()} policy on {scenario.name} "
+                                                       f"({scenario.flow.cells_per_diameter} cells/D)"))
+    np.savez_compressed(out / "series.npz", t=res["t"], cd=res["cd"], cl=res["cl"], q=res["q"])
+    from . import figures
+
+    figures.time_series(res, env.bank.symmetric_cd, scenario.episode.t_end, out / "timeseries.png",
+                        f"{cfg.policy.upper()} ({scenario.name})")
+    figures.flow_field(env, res, out / "flowfield.png")
+    figures.training_curves([(cfg.policy.upper(), ckpt["history"])], out / "training.png")
+    return summary

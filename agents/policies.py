@@ -1,0 +1,167 @@
+"""Actor and critic networks (the paper's table of hyperparameters).
+
+All actors map node features ``x (B, N, F)`` (F = 3: Δp, x*, y*) and one shared
+``edge_index (2, E)`` to a pre-squash output ``z (B,)``. The action mean is
+``sigmoid(z)`` in [0, 1], sampled with a fixed std 0.02 and mapped to the jet
+command ``2 a - 1`` in [-1, 1] (scaled by the environment to ±0.067 Q_ref).
+
+Activation: tanh in every hidden layer (a documented choice; the paper's table does
+not name it). Input normalisation: the pressure feature is standardised with one
+mean and std shared by all nodes (buffers saved with the weights), so permutation
+invariance is kept.
+
+Example::
+
+    >>> import torch
+    >>> from agents.policies import GCNPolicy
+    >>> pi = GCNPolicy()
+    >>> sum(p.numel() for p in pi.parameters())
+    74337
+    >>> edge_index = torch.tensor([[0, 1, 1, 2], [1, 0, 2, 1]])
+    >>> pi(torch.randn(4, 3, 3), edge_index).shape
+    torch.Size([4])
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+from torch_geometric.nn import GCNConv
+
+ACTION_STD = 0.02
+
+
+class _Normaliser(nn.Module):
+    """Shared standardisation of the pressure feature (feature 0); positions pass unchanged."""
+
+    def __init__(self):
+        super().__init__()
+        self.register_buffer("pressure_mean", torch.zeros(()))
+        self.register_buffer("pressure_std", torch.ones(()))
+
+    def set(self, mean: float, std: float) -> None:
+        self.pressure_mean.fill_(float(mean))
+        self.pressure_std.fill_(max(float(std), 1e-6))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        p = (x[..., :1] - self.pressure_mean) / self.pressure_std
+        return torch.cat([p, x[..., 1:]], dim=-1)
+
+
+def batched_edge_index(edge_index: torch.Tensor, batch: int, num_nodes: int) -> torch.Tensor:
+    """Disjoint union of ``batch`` copies of one graph: ``(2, B * E)`` over ``B * N`` nodes."""
+    offsets = torch.arange(batch, device=edge_index.device).repeat_interleave(edge_index.shape[1]) * num_nodes
+    return edge_index.repeat(1, batch) + offsets
+
+
+class GCNPolicy(nn.Module):
+    r"""Dense(3 -> 16), GCNConv(16 -> 256), GCNConv(256 -> 256), Dense(256 -> 16), mean over nodes, Dense(16 -> 1).
+
+    GCNConv uses Kipf normalisation with self-loops, never ``cached`` (graphs are shuffled and reflected).
+    Works for any number of nodes and any graph.
+
+    Shapes:
+        x ``(B, N, 3)``, edge_index ``(2, E)`` -> z ``(B,)``.
+    """
+
+    uses_graph = True
+
+    def __init__(self, in_features: int = 3, hidden: int = 256, embed: int = 16):
+        super().__init__()
+        self.normaliser = _Normaliser()
+        self.encode = nn.Linear(in_features, embed)
+        self.conv1 = GCNConv(embed, hidden, cached=False)
+        self.conv2 = GCNConv(hidden, hidden, cached=False)
+        self.decode = nn.Linear(hidden, embed)
+        self.head = nn.Linear(embed, 1)
+
+    def node_embeddings(self, x: torch.Tensor, edge_index: torch.Tensor) -> torch.Tensor:
+        """Per-node ``(B, N, 16)`` features before pooling."""
+        b, n, _ = x.shape
+        h = torch.tanh(self.encode(self.normaliser(x))).reshape(b * n, -1)
+        ei = batched_edge_index(edge_index, b, n)
+        h = torch.tanh(self.conv1(h, ei))
+        h = torch.tanh(self.conv2(h, ei))
+        return torch.tanh(self.decode(h)).reshape(b, n, -1)
+
+    def node_contributions(self, x: torch.Tensor, edge_index: torch.Tensor) -> torch.Tensor:
+        """``Dense(h_i)`` per node ``(B, N)``; their mean is the output (the last layer is linear)."""
+        return self.head(self.node_embeddings(x, edge_index))[..., 0]
+
+    def forward(self, x: torch.Tensor, edge_index: torch.Tensor) -> torch.Tensor:
+        return self.head(self.node_embeddings(x, edge_index).mean(dim=1))[:, 0]
+
+
+class ReflectionEquivariantGCN(GCNPolicy):
+    """GCN made odd under reflection about the wake axis: ``z(x) = (g(x) - g(R x)) / 2``.
+
+    ``R`` negates the wall-normal coordinate y* of every node (the graph is unchanged:
+    a reflected layout keeps its edges). On the mirrored flow with the mirrored layout
+    the observations are ``R x``, so the output changes sign exactly, by construction.
+    """
+
+    def forward(self, x: torch.Tensor, edge_index: torch.Tensor) -> torch.Tensor:
+        reflected = x * torch.tensor([1.0, 1.0, -1.0], dtype=x.dtype, device=x.device)
+        g = super().forward(torch.cat([x, reflected]), edge_index)
+        return 0.5 * (g[: x.shape[0]] - g[x.shape[0]:])
+
+
+class MLPPolicy(nn.Module):
+    """Concatenated N pressures -> 256 -> 256 -> 1 (positions are implicit in the input order).
+
+    Shapes:
+        x ``(B, N, F)`` (feature 0 used), edge_index ignored -> z ``(B,)``.
+    """
+
+    uses_graph = False
+
+    def __init__(self, num_nodes: int = 11, hidden: int = 256):
+        super().__init__()
+        self.num_nodes = num_nodes
+        self.normaliser = _Normaliser()
+        self.net = nn.Sequential(nn.Linear(num_nodes, hidden), nn.Tanh(), nn.Linear(hidden, hidden), nn.Tanh(),
+                                 nn.Linear(hidden, 1))
+
+    def forward(self, x: torch.Tensor, edge_index: torch.Tensor | None = None) -> torch.Tensor:
+        if x.shape[1] != self.num_nodes:
+            raise ValueError(f"MLPPolicy was built for {self.num_nodes} probes, got {x.shape[1]}")
+        return self.net(self.normaliser(x)[..., 0])[:, 0]
+
+
+class Critic(nn.Module):
+    """MLP on the concatenated observations, 2 x 256, tanh output times one learnable scale.
+
+    Shapes:
+        x ``(B, N, F)`` -> value ``(B,)``.
+    """
+
+    def __init__(self, num_nodes: int = 11, num_features: int = 3, hidden: int = 256, scale: float = 5.0):
+        super().__init__()
+        self.normaliser = _Normaliser()
+        self.net = nn.Sequential(nn.Linear(num_nodes * num_features, hidden), nn.Tanh(), nn.Linear(hidden, hidden),
+                                 nn.Tanh(), nn.Linear(hidden, 1), nn.Tanh())
+        self.scale = nn.Parameter(torch.tensor(float(scale)))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.scale * self.net(self.normaliser(x).flatten(1))[:, 0]
+
+
+def action_distribution(z: torch.Tensor) -> torch.distributions.Normal:
+    """Gaussian on the sigmoid-squashed output with the fixed std 0.02."""
+    return torch.distributions.Normal(torch.sigmoid(z), ACTION_STD)
+
+
+def to_env_action(a: torch.Tensor) -> torch.Tensor:
+    """Policy action in [0, 1] -> jet command in [-1, 1]."""
+    return 2.0 * a - 1.0
+
+
+def make_policy(kind: str, num_nodes: int, num_features: int = 3) -> nn.Module:
+    """``"gcn"``, ``"egcn"`` (reflection-equivariant GCN) or ``"mlp"``."""
+    if kind == "gcn":
+        return GCNPolicy(num_features)
+    if kind == "egcn":
+        return ReflectionEquivariantGCN(num_features)
+    if kind == "mlp":
+        return MLPPolicy(num_nodes)
+    raise ValueError(f"policy: got {kind!r}; allowed: 'gcn', 'egcn', 'mlp'")

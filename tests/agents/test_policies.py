@@ -1,0 +1,60 @@
+import pytest
+import torch
+from torch_geometric.utils import to_undirected
+
+from agents.policies import Critic, GCNPolicy, MLPPolicy, ReflectionEquivariantGCN, action_distribution
+
+
+def _random_graph(n, gen):
+    e = torch.randint(0, n, (2, 3 * n), generator=gen)
+    e = e[:, e[0] != e[1]]
+    return to_undirected(e, num_nodes=n)
+
+
+def test_gcn_parameter_count_is_the_papers():
+    assert sum(p.numel() for p in GCNPolicy().parameters()) == 74_337
+
+
+@pytest.mark.parametrize("n", [5, 11, 40])
+def test_gcn_is_permutation_invariant_and_mlp_is_not(n):
+    gen = torch.Generator().manual_seed(n)
+    torch.manual_seed(n)
+    x = torch.randn(6, n, 3, generator=gen, dtype=torch.float64)
+    ei = _random_graph(n, gen)
+    perm = torch.randperm(n, generator=gen)
+    inverse = torch.empty_like(perm)
+    inverse[perm] = torch.arange(n)
+    ei_perm = inverse[ei]  # node k of the permuted graph is old node perm[k]
+    gcn = GCNPolicy().double()
+    torch.testing.assert_close(gcn(x[:, perm], ei_perm), gcn(x, ei), rtol=1e-12, atol=1e-12)
+    mlp = MLPPolicy(n).double()
+    assert float((mlp(x[:, perm]) - mlp(x)).abs().max()) > 1e-4
+
+
+def test_mean_of_node_contributions_is_the_gcn_output():
+    gen = torch.Generator().manual_seed(0)
+    x, ei = torch.randn(3, 9, 3, generator=gen), _random_graph(9, gen)
+    gcn = GCNPolicy()
+    torch.testing.assert_close(gcn.node_contributions(x, ei).mean(1), gcn(x, ei), rtol=1e-5, atol=1e-6)
+
+
+def test_equivariant_gcn_is_odd_under_reflection():
+    gen = torch.Generator().manual_seed(1)
+    for n in (4, 11, 23):
+        x, ei = torch.randn(5, n, 3, generator=gen, dtype=torch.float64), _random_graph(n, gen)
+        egcn = ReflectionEquivariantGCN().double()
+        reflected = x * torch.tensor([1.0, 1.0, -1.0], dtype=torch.float64)
+        torch.testing.assert_close(egcn(reflected, ei), -egcn(x, ei), rtol=0, atol=1e-13)
+        assert float(egcn(x, ei).abs().max()) > 1e-6
+        # A plain GCN is not: the test can tell the two apart.
+        gcn = GCNPolicy().double()
+        assert float((gcn(reflected, ei) + gcn(x, ei)).abs().max()) > 1e-6
+
+
+def test_critic_and_action_distribution():
+    critic = Critic(11, 3)
+    v = critic(torch.randn(7, 11, 3))
+    assert v.shape == (7,) and float(v.abs().max()) <= float(critic.scale.abs()) + 1e-6
+    dist = action_distribution(torch.zeros(4))
+    torch.testing.assert_close(dist.mean, torch.full((4,), 0.5))
+    torch.testing.assert_close(dist.stddev, torch.full((4,), 0.02))

@@ -1,0 +1,82 @@
+import json
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+import torch
+
+from agents.ppo import PPOConfig, Trainer, load_checkpoint
+
+from ..conftest import TEST_BANK
+
+TINY = dict(num_envs=2, t_end=1.0, overrides={"bank": TEST_BANK})
+
+
+def _cli(*args, **kw):
+    return subprocess.run([sys.executable, "-m", "agents.cli", *args], capture_output=True, text=True, **kw)
+
+
+def test_checkpoint_is_self_contained_and_loads_weights_only(tmp_path):
+    trainer = Trainer(PPOConfig(iterations=1, **TINY), tmp_path, progress=False)
+    trainer.run()
+    ckpt = load_checkpoint(tmp_path / "checkpoint.pt")
+    assert ckpt["iteration"] == 1 and ckpt["format_version"] == 1 and ckpt["package_version"]
+    assert {"actor", "critic", "actor_opt", "critic_opt", "rng", "scenario", "ppo_config", "history"} <= set(ckpt)
+    assert "normaliser.pressure_std" in ckpt["actor"]  # normalisation saved with the weights
+    assert (tmp_path / "progress.csv").read_text().splitlines()[0].startswith("iteration,charts/episodic_return")
+    assert json.loads((tmp_path / "config.json").read_text())["ppo"]["num_envs"] == 2
+
+
+def test_resumed_run_equals_uninterrupted_run(tmp_path):
+    full = Trainer(PPOConfig(iterations=3, **TINY), tmp_path / "full", progress=False)
+    full.run()
+    part = Trainer(PPOConfig(iterations=1, **TINY), tmp_path / "part", progress=False)
+    part.run()
+    resumed = Trainer(PPOConfig(iterations=3, **TINY), tmp_path / "part", resume=True, progress=False)
+    assert resumed.iteration == 1
+    resumed.run()
+    for k, v in full.actor.state_dict().items():
+        torch.testing.assert_close(resumed.actor.state_dict()[k], v, rtol=0, atol=0)
+    assert [r["charts/episodic_return"] for r in resumed.history] == \
+        [r["charts/episodic_return"] for r in full.history]
+    with pytest.raises(ValueError, match="another configuration"):
+        Trainer(PPOConfig(iterations=3, seed=5, **TINY), tmp_path / "part", resume=True, progress=False)
+
+
+@pytest.mark.slow
+def test_train_kill_resume_and_evaluate_cli(tmp_path):
+    out = tmp_path / "run"
+    args = ["train", "--policy", "gcn", "--iterations", "6", "--envs", "2", "--t-end", "1", "--out", str(out),
+            "--quiet", "--no-compile"]
+    # bank settings of the tests: pass them through a scenario file
+    scenario = tmp_path / "s.toml"
+    from afc_graph.scenario import SCENARIO_DIR
+
+    scenario.write_text((SCENARIO_DIR / "cylinder11.toml").read_text()
+                        + "\n[bank]\nwarmup = 30.0\nstats_window = 10.0\nsymmetric_time = 20.0\n")
+    args += ["--scenario", str(scenario)]
+    proc = subprocess.Popen([sys.executable, "-m", "agents.cli", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    deadline = time.time() + 300
+    while time.time() < deadline:
+        if (out / "checkpoint.pt").exists() and load_checkpoint(out / "checkpoint.pt")["iteration"] >= 2:
+            break
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    killed_at = load_checkpoint(out / "checkpoint.pt")["iteration"]
+    assert 2 <= killed_at < 6
+    done = _cli(*args, "--resume", timeout=600)
+    assert done.returncode == 0, done.stderr
+    assert load_checkpoint(out / "checkpoint.pt")["iteration"] == 6
+    assert len((out / "progress.csv").read_text().splitlines()) == 7  # header + 6 iterations, none lost
+    ev = _cli("evaluate", "--checkpoint", str(out / "checkpoint.pt"), "--t-end", "12", "--out", str(tmp_path / "ev"),
+              "--no-compile", timeout=600)
+    assert ev.returncode == 0, ev.stderr
+    summary = json.loads(ev.stdout.strip().splitlines()[-1])
+    row = summary["windows"]["t10-20"]
+    assert set(row) >= {"controlled", "uncontrolled", "symmetric", "r_D", "r_F"}
+    assert "r_D =" in (tmp_path / "ev" / "evaluation.md").read_text()
+    for name in ("timeseries.png", "flowfield.png", "training.png"):
+        assert (tmp_path / "ev" / name).stat().st_size > 5000

@@ -43,6 +43,62 @@ def _cmd_evaluate(args) -> int:
     return 0
 
 
+def _cmd_invariance(args) -> int:
+    from pathlib import Path
+
+    import torch
+
+    from afc_graph import invariance, load_scenario
+
+    from . import figures
+    from .policies import to_env_action
+    from .ppo import load_checkpoint, policy_from_checkpoint
+
+    if args.transform not in ("permute", "reflect", "rotate") and not args.transform.startswith("layout="):
+        raise ValueError(f"invariance --transform: got {args.transform!r}; allowed: permute, reflect, rotate, "
+                         "layout=SCENARIO")
+    reports = []
+    for checkpoint in args.checkpoint:
+        actor, scenario, cfg = policy_from_checkpoint(load_checkpoint(checkpoint), device=args.device)
+
+        def policy(obs, edge_index, actor=actor):
+            return to_env_action(torch.sigmoid(actor(obs, edge_index)))
+
+        kw = {"t_end": args.t_end, "cache_dir": args.cache_dir, "device": args.device}
+        for seed in range(args.seeds):
+            if args.transform == "permute":
+                rep = invariance.check_permutation(policy, scenario, seed=seed, phase=seed % 8, **kw)
+            elif args.transform == "reflect":
+                centred = load_scenario(args.reflect_scenario, **{"flow": {"cells_per_diameter":
+                                                                          scenario.flow.cells_per_diameter}})
+                rep = invariance.check_reflection(policy, centred, phase=seed % 8, **kw)
+            elif args.transform == "rotate":
+                rep = invariance.check_rotation(policy, scenario, angle_deg=args.angle, phase=seed % 8, **kw)
+            else:
+                if cfg.policy == "mlp":
+                    raise ValueError("invariance --transform layout=...: an MLP cannot take another probe layout "
+                                     "(its input size is fixed); use a GCN checkpoint")
+                target = load_scenario(args.transform.split("=", 1)[1],
+                                       flow={"cells_per_diameter": scenario.flow.cells_per_diameter})
+                rep = invariance.layout_transfer(policy, scenario, target, phase=seed % 8, **kw)
+            reports.append((f"{cfg.policy.upper()} seed {seed}", rep, checkpoint))
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    rows = [{"policy": label, "checkpoint": str(ck), **rep.summary()} for label, rep, ck in reports]
+    (out / "invariance.json").write_text(json.dumps(rows, indent=2))
+    keys = [k for k in rows[0] if k not in ("permutation", "checkpoint")]
+    lines = ["| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
+    for r in rows:
+        lines.append("| " + " | ".join(f"{r[k]:.4g}" if isinstance(r[k], float) else str(r[k]) for k in keys) + " |")
+    (out / "invariance.md").write_text("\n".join(lines) + "\n")
+    firsts = {}
+    for label, rep, ck in reports:
+        firsts.setdefault(ck, (label.split(" seed")[0], rep))
+    figures.invariance_comparison(list(firsts.values()), out / "invariance.png")
+    print(json.dumps(rows))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="afc-graph", description="Jet-controlled cylinder flow control with graphs.")
     sub = p.add_subparsers(dest="command", required=True)
@@ -73,6 +129,21 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--out", required=True)
     common_flags(e)
     e.set_defaults(func=_cmd_evaluate, compile=False)
+
+    i = sub.add_parser("invariance", help="closed-loop invariance experiments of one or more checkpoints",
+                       description="Run original and transformed set-ups side by side in closed loop and write "
+                                   "invariance.json, invariance.md and invariance.png (C_D, C_L, Q over time).")
+    i.add_argument("--checkpoint", required=True, nargs="+", help="one or more checkpoints (side by side)")
+    i.add_argument("--transform", required=True,
+                   help="permute | reflect | rotate | layout=SCENARIO (zero-shot transfer, GCN only)")
+    i.add_argument("--seeds", type=int, default=1, help="permutations / start phases to try (default 1)")
+    i.add_argument("--t-end", type=float, default=20.0)
+    i.add_argument("--angle", type=float, default=30.0, help="frame rotation for --transform rotate (degrees)")
+    i.add_argument("--reflect-scenario", default="cylinder11_centred",
+                   help="mirror-symmetric scenario for --transform reflect")
+    i.add_argument("--out", required=True)
+    common_flags(i)
+    i.set_defaults(func=_cmd_invariance, compile=False)
     return p
 
 

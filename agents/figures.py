@@ -72,3 +72,29 @@ def training_curves(runs, path):
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def invariance_comparison(reports, path):
+    """Paper-style figure: C_D, C_L and Q/Q_ref over time, original vs transformed, one column per report.
+
+    ``reports``: list of (label, InvarianceReport).
+    """
+    plt = _plt()
+    fig, axes = plt.subplots(3, len(reports), figsize=(4.5 * len(reports), 6.5), sharex=True, squeeze=False)
+    for col, (label, rep) in enumerate(reports):
+        s = rep.series
+        for row, (key, name) in enumerate((("drag", "$C_D$"), ("lift", "$C_L$"), ("q", "$Q/Q_{ref}$"))):
+            ax = axes[row, col]
+            ax.plot(s["t"], s[key], color="tab:blue", lw=1.0, label="original")
+            ax.plot(s["t"], s[key + "_transformed"], color="tab:orange", lw=1.0, ls="--", label=rep.transform)
+            if "drag_uncontrolled" in s and key == "drag":
+                ax.plot(s["t"], s["drag_uncontrolled"], color="0.5", lw=0.8, label="uncontrolled")
+            if col == 0:
+                ax.set_ylabel(name)
+        verdict = {True: "passed", False: "FAILED", None: "measured"}[rep.passed]
+        axes[0, col].set_title(f"{label}: {rep.transform} ({verdict})", fontsize=9)
+        axes[0, col].legend(fontsize=7)
+        axes[-1, col].set_xlabel("$t^*$")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -80,3 +80,17 @@ def test_train_kill_resume_and_evaluate_cli(tmp_path):
     assert "r_D =" in (tmp_path / "ev" / "evaluation.md").read_text()
     for name in ("timeseries.png", "flowfield.png", "training.png"):
         assert (tmp_path / "ev" / name).stat().st_size > 5000
+
+
+def test_invariance_cli_writes_table_and_figure(tmp_path):
+    Trainer(PPOConfig(iterations=1, **TINY), tmp_path / "run", progress=False).run()
+    out = _cli("invariance", "--checkpoint", str(tmp_path / "run" / "checkpoint.pt"), "--transform", "permute",
+               "--t-end", "1", "--out", str(tmp_path / "inv"), "--no-compile", timeout=600)
+    assert out.returncode == 0, out.stderr
+    rows = json.loads(out.stdout.strip().splitlines()[-1])
+    assert rows[0]["passed"] is True and rows[0]["transform"] == "permute"
+    assert (tmp_path / "inv" / "invariance.png").stat().st_size > 5000
+    assert "max_action_difference" in (tmp_path / "inv" / "invariance.md").read_text()
+    bad = _cli("invariance", "--checkpoint", str(tmp_path / "run" / "checkpoint.pt"), "--transform", "shear",
+               "--out", str(tmp_path / "inv2"), timeout=600)
+    assert bad.returncode == 2 and "allowed: permute, reflect, rotate, layout=SCENARIO" in bad.stderr

@@ -25,6 +25,7 @@ import torch
 
 import afc_graph
 from afc_graph.scenario import Scenario, load_scenario, scenario_from_dict
+from afc_graph.solver.atomic import atomic_torch_save
 
 from .policies import Critic, action_distribution, make_policy, to_env_action
 
@@ -328,18 +329,8 @@ class Trainer:
 
 
 def save_checkpoint(path, payload: dict) -> None:
-    """Atomic write: temporary file in the same directory, fsync, rename."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            torch.save(payload, fh)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    """Atomic write (temporary file in the same directory, fsync, rename)."""
+    atomic_torch_save(payload, path)
 
 
 def load_checkpoint(path) -> dict:

@@ -24,7 +24,6 @@ import dataclasses
 import hashlib
 import json
 import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
@@ -34,6 +33,7 @@ import torch
 
 from .. import __version__
 from ..statistics import summarize
+from .atomic import atomic_torch_save
 from .config import SolverConfig
 from .flow import CylinderFlow, FlowState
 from .geometry import build_geometry
@@ -257,8 +257,6 @@ def _checksum(states: torch.Tensor) -> str:
 
 def save(bank: StartBank, path) -> Path:
     """Write ``bank`` to ``path`` atomically."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     payload = {
         "format_version": FORMAT_VERSION,
         "package_version": __version__,
@@ -272,17 +270,7 @@ def save(bank: StartBank, path) -> Path:
         "series": bank.series,
         "checksum": _checksum(bank.states),
     }
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            torch.save(payload, fh)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    return atomic_torch_save(payload, path)
 
 
 def load(path, config: SolverConfig | None = None) -> StartBank:

@@ -34,8 +34,10 @@ class InvarianceReport:
         transform: ``"permute"``, ``"reflect"``, ``"rotate"`` or ``"layout=NAME"``.
         passed: whether the expected relation held within ``tolerance`` along the whole rollout
             (for ``layout``: always ``None``; it is a measurement, not a symmetry).
-        max_action_difference: max over time of |a_transformed - expected(a_original)|.
-        max_observation_difference: the same for the (transformed back) observations, where defined.
+        max_action_difference: max over the rollout of |policy(T obs) - expected(policy(obs))| on the
+            original flow's own states (``details["closed_loop_action_difference"]``: the same between the
+            two free-running closed loops, which drifts apart by fed-back round-off).
+        max_observation_difference: max |T obs_original - obs_transformed| between the two closed loops.
         series: per-control-step arrays ``t, action, action_transformed, drag, drag_transformed, lift,
             lift_transformed`` for the figure.
         details: extra numbers (drag means, seeds, ...).
@@ -63,20 +65,31 @@ def _scenario(scenario) -> Scenario:
 def _closed_loop(env_a, env_b, policy, steps, relation, obs_relation=None, policy_b=None):
     """Run both envs (B = 1 each) in their own closed loops; ``relation(a) -> expected b``.
 
+    Two differences are tracked at every step:
+
+    - *same state*: the policy on ``obs_relation(obs_a)`` (the transformed observation of flow A's own
+      state, with env B's graph) against ``relation(a_A)``. This isolates the policy's symmetry from the
+      flow's sensitivity, and decides ``passed``.
+    - *closed loop*: env B's own action against ``relation(a_A)``. Round-off differences feed back through
+      the flow and grow slowly, so this drifts even for an exactly invariant policy.
+
     ``policy_b`` (default ``policy``) drives ``env_b``.
     """
     policy_b = policy_b or policy
     rows = {k: [] for k in ("t", "action", "action_transformed", "drag", "drag_transformed", "lift",
                             "lift_transformed", "q", "q_transformed")}
-    max_da, max_do = 0.0, 0.0
+    same, loop, max_do = 0.0, 0.0, 0.0
     for _ in range(steps):
         oa, ob = env_a.observe(), env_b.observe()
-        if obs_relation is not None:
-            max_do = max(max_do, float((obs_relation(oa) - ob).abs().max()))
         with torch.no_grad():
             aa = torch.as_tensor(policy(oa, env_a.edge_index), dtype=env_a.dtype).reshape(-1)
             ab = torch.as_tensor(policy_b(ob, env_b.edge_index), dtype=env_b.dtype).reshape(-1)
-        max_da = max(max_da, float((relation(aa) - ab).abs().max()))
+            if obs_relation is not None:
+                mapped = obs_relation(oa)
+                max_do = max(max_do, float((mapped - ob).abs().max()))
+                a_same = torch.as_tensor(policy_b(mapped, env_b.edge_index), dtype=env_b.dtype).reshape(-1)
+                same = max(same, float((relation(aa) - a_same).abs().max()))
+        loop = max(loop, float((relation(aa) - ab).abs().max()))
         _, _, _, _, ia = env_a.step(aa)
         _, _, _, _, ib = env_b.step(ab)
         rows["t"].append(float(ia["time"][0]))
@@ -84,7 +97,7 @@ def _closed_loop(env_a, env_b, policy, steps, relation, obs_relation=None, polic
                           ("lift", ia["lift_mean"], ib["lift_mean"]), ("q", ia["jet_strength"], ib["jet_strength"])):
             rows[key].append(float(a[0]))
             rows[key + "_transformed"].append(float(b[0]))
-    return {k: np.array(v) for k, v in rows.items()}, max_da, max_do
+    return {k: np.array(v) for k, v in rows.items()}, same, loop, max_do
 
 
 def check_permutation(policy, scenario="cylinder11", t_end: float = 20.0, seed: int = 0, phase: int = 0,
@@ -97,9 +110,10 @@ def check_permutation(policy, scenario="cylinder11", t_end: float = 20.0, seed: 
     for e in (env, other):
         e.reset_at([0], [phase])
     idx = torch.as_tensor(order)
-    series, da, do = _closed_loop(env, other, policy, _steps(sc, t_end), lambda a: a, lambda o: o[:, idx])
-    return InvarianceReport("permute", da <= tolerance, da, do, tolerance, series,
-                            {"seed": seed, "phase": phase, "permutation": order.tolist(), **_drag_means(series)})
+    series, same, loop, do = _closed_loop(env, other, policy, _steps(sc, t_end), lambda a: a, lambda o: o[:, idx])
+    return InvarianceReport("permute", same <= tolerance, same, do, tolerance, series,
+                            {"seed": seed, "phase": phase, "closed_loop_action_difference": loop,
+                             "permutation": order.tolist(), **_drag_means(series)})
 
 
 def check_reflection(policy, scenario="cylinder11_centred", t_end: float = 20.0, phase: int = 0,
@@ -119,9 +133,9 @@ def check_reflection(policy, scenario="cylinder11_centred", t_end: float = 20.0,
     def obs_relation(o):
         return o * flip if flip is not None else o
 
-    series, da, do = _closed_loop(env, other, policy, _steps(sc, t_end), lambda a: -a, obs_relation)
-    return InvarianceReport("reflect", da <= tolerance, da, do, tolerance, series,
-                            {"phase": phase, **_drag_means(series)})
+    series, same, loop, do = _closed_loop(env, other, policy, _steps(sc, t_end), lambda a: -a, obs_relation)
+    return InvarianceReport("reflect", same <= tolerance, same, do, tolerance, series,
+                            {"phase": phase, "closed_loop_action_difference": loop, **_drag_means(series)})
 
 
 def check_rotation(policy, scenario="cylinder11", angle_deg: float = 30.0, t_end: float = 20.0, phase: int = 0,
@@ -132,9 +146,10 @@ def check_rotation(policy, scenario="cylinder11", angle_deg: float = 30.0, t_end
     other = env.with_layout(env.layout.rotated_frame(angle_deg), env.probe_graph)
     for e in (env, other):
         e.reset_at([0], [phase])
-    series, da, do = _closed_loop(env, other, policy, _steps(sc, t_end), lambda a: a, lambda o: o)
-    return InvarianceReport("rotate", da <= tolerance and do <= tolerance, da, do, tolerance, series,
-                            {"angle_deg": angle_deg, "phase": phase, **_drag_means(series)})
+    series, same, loop, do = _closed_loop(env, other, policy, _steps(sc, t_end), lambda a: a, lambda o: o)
+    return InvarianceReport("rotate", same <= tolerance and do <= tolerance, same, do, tolerance, series,
+                            {"angle_deg": angle_deg, "phase": phase, "closed_loop_action_difference": loop,
+                             **_drag_means(series)})
 
 
 def layout_transfer(policy, scenario="cylinder11", target="wake9", t_end: float = 20.0, phase: int = 0,
@@ -156,7 +171,7 @@ def layout_transfer(policy, scenario="cylinder11", target="wake9", t_end: float 
     for e in (env, transferred, uncontrolled):  # all start from the same bank state
         e.reset_at([0], [phase])
     steps = _steps(sc, t_end)
-    series, _, _ = _closed_loop(env, transferred, policy, steps, lambda a: a)
+    series, _, _, _ = _closed_loop(env, transferred, policy, steps, lambda a: a)
     # Uncontrolled reference over the same window, from the same phase.
     drags = []
     for _ in range(steps):

@@ -12,7 +12,7 @@ mkdir -p runs docs/experiments
 $AFC train --policy gcn --iterations 60 --envs 16 --seed 0 --compile --out runs/learn_gcn --quiet > runs/learn_gcn.log &
 $AFC train --policy mlp --iterations 60 --envs 16 --seed 0 --compile --out runs/learn_mlp --quiet > runs/learn_mlp.log &
 wait
-$AFC train --scenario cylinder11_centred --policy egcn --iterations 30 --envs 16 --seed 0 --compile \
+$AFC train --scenario cylinder11_centred --policy egcn --iterations 20 --envs 16 --seed 0 --compile \
     --out runs/learn_egcn --quiet > runs/learn_egcn.log &
 
 # 2. greedy evaluation over t* in [0, 100] against the uncontrolled and symmetric baselines

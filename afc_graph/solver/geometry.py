@@ -66,6 +66,9 @@ class Geometry:
         links: the boundary links.
         q_ref: reference mass flux through the cylinder diameter from the inflow profile.
         sponge: ``(nx,)`` ramp in [0, 1] of the outlet sponge.
+        jet_width_deg: the jets' effective angular width: ``config.jet_width_deg``, widened in 1 degree
+            steps where fewer than two cylinder links fall inside a jet (a 10 degree jet spans less than
+            one cell of arc below about 12 cells/D and could otherwise miss every link).
     """
 
     config: SolverConfig
@@ -79,6 +82,7 @@ class Geometry:
     links: Links
     q_ref: float
     sponge: np.ndarray
+    jet_width_deg: float = 0.0
 
     @property
     def mirror_symmetric(self) -> bool:
@@ -122,8 +126,15 @@ def build_geometry(config: SolverConfig) -> Geometry:
 
     geo = Geometry(config, nx, ny, n, (xc, yc), radius, height, solid, None, 0.0, sponge)  # type: ignore[arg-type]
     q_ref = _reference_flux(geo)
-    links = _build_links(geo)
-    return Geometry(config, nx, ny, n, (xc, yc), radius, height, solid, links, q_ref, sponge)
+    width = config.jet_width_deg
+    links = _build_links(geo, width)
+    jets_in_domain = () if not config.cylinder else ((2,) if config.symmetric else (1, 2))
+    while any((links.jet_id == j).sum() < 2 for j in jets_in_domain):
+        if width >= 90.0:  # pragma: no cover - cannot happen for a resolved cylinder
+            raise ValueError(f"no cylinder links for the jets at {n} cells/D")
+        width += 1.0
+        links = _build_links(geo, width)
+    return Geometry(config, nx, ny, n, (xc, yc), radius, height, solid, links, q_ref, sponge, width)
 
 
 def _snap_half(v: float) -> float:
@@ -148,11 +159,11 @@ def _circle_fraction(px, py, cx, cy, xc, yc, r):
     return (b - math.sqrt(max(disc, 0.0))) / cc
 
 
-def _build_links(geo: Geometry) -> Links:
+def _build_links(geo: Geometry, jet_width_deg: float) -> Links:
     cfg, n, nx, ny = geo.config, geo.n, geo.nx, geo.ny
     xc, yc = geo.cylinder_centre
     r = geo.radius
-    half_width = math.radians(cfg.jet_width_deg) / 2
+    half_width = math.radians(jet_width_deg) / 2
     # Jet amplitude per unit flux: Q = A R (2 omega / pi) for u_n = A cos(pi theta / omega).
     amp_per_q = math.pi / (2 * (2 * half_width) * 0.5) * cfg.lattice_velocity
     solid = geo.solid

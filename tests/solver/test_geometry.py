@@ -51,3 +51,30 @@ def test_reference_flux_and_geometry_sizes():
 def test_centred_geometry_is_mirror_symmetric_and_offset_is_not():
     assert build_geometry(SolverConfig(cells_per_diameter=10, cylinder_offset=0.0)).mirror_symmetric
     assert not build_geometry(SolverConfig(cells_per_diameter=10)).mirror_symmetric
+
+
+@pytest.mark.parametrize("n, offset", [(10, 0.05), (10, 0.0), (12, 0.0), (16, 0.05), (20, 0.0), (30, 0.05)])
+def test_every_jet_has_links_and_keeps_its_width_when_resolved(n, offset):
+    geo = build_geometry(SolverConfig(cells_per_diameter=n, cylinder_offset=offset))
+    for jet in (1, 2):
+        assert (geo.links.jet_id == jet).sum() >= 2
+    # Widening happens only where the 10 degree jet would miss the lattice links (coarse, centred grids).
+    assert geo.jet_width_deg == 10.0 or (n <= 12 and geo.jet_width_deg <= 15.0)
+
+
+def test_jets_change_the_flow_on_every_shipped_scenario_geometry():
+    import torch
+
+    from afc_graph import available_scenarios, load_scenario
+    from afc_graph.solver import CylinderFlow
+
+    seen = set()
+    for name in available_scenarios():
+        cfg = load_scenario(name).solver_config()
+        if cfg in seen or cfg.symmetric:
+            continue
+        seen.add(cfg)
+        flow = CylinderFlow(cfg)
+        state = flow.initial_state(2)
+        _, rec = flow.advance(state, torch.tensor([0.0, 0.1]), 20)
+        assert float((rec.drag[1] - rec.drag[0]).abs().max()) > 1e-4, name

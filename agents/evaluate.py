@@ -102,19 +102,23 @@ def evaluate(checkpoint, out_dir, t_end: float = 100.0, phase: int = 0, device="
     policy, scenario, cfg = policy_from_checkpoint(ckpt, device=device)
     env = afc_graph.make_env(scenario, num_envs=2, device=device, cache_dir=cache_dir, compile=compile)
     res = rollout(env, policy, t_end, phase)
-    table = statistics_table(res, env.bank.symmetric_cd)
+    # The drag floor: the scenario's reward.cd_min when set explicitly, else the bank's symmetric drag
+    # at the same resolution (they differ only where the scenario file says why).
+    floor = env.reward_fn.cd_min if scenario.reward.kind == "relative_drag" else env.bank.symmetric_cd
+    table = statistics_table(res, floor)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     summary = {"checkpoint": str(checkpoint), "policy": cfg.policy, "scenario": scenario.name,
                "cells_per_diameter": scenario.flow.cells_per_diameter, "t_end": t_end, "phase": phase,
-               "training_t_end": scenario.episode.t_end, "iterations": int(ckpt["iteration"]), "windows": table}
+               "training_t_end": scenario.episode.t_end, "iterations": int(ckpt["iteration"]),
+               "symmetric_cd": floor, "bank_symmetric_cd": env.bank.symmetric_cd, "windows": table}
     (out / "evaluation.json").write_text(json.dumps(summary, indent=2))
     (out / "evaluation.md").write_text(markdown(table, f"{cfg.policy.upper()} policy on {scenario.name} "
                                                        f"({scenario.flow.cells_per_diameter} cells/D)"))
     np.savez_compressed(out / "series.npz", t=res["t"], cd=res["cd"], cl=res["cl"], q=res["q"])
     from . import figures
 
-    figures.time_series(res, env.bank.symmetric_cd, scenario.episode.t_end, out / "timeseries.png",
+    figures.time_series(res, floor, scenario.episode.t_end, out / "timeseries.png",
                         f"{cfg.policy.upper()} ({scenario.name})")
     figures.flow_field(env, res, out / "flowfield.png")
     figures.training_curves([(cfg.policy.upper(), ckpt["history"])], out / "training.png")

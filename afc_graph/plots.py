@@ -7,7 +7,8 @@ from pathlib import Path
 import numpy as np
 
 
-def _pyplot():
+def pyplot():
+    """matplotlib.pyplot on the non-interactive Agg backend."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -27,7 +28,7 @@ def read_reference(path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 def plot_validation(bank, path, reference=None) -> Path:
     """C_D(t), C_L(t) of the bank's statistics window, against a reference series if given."""
-    plt = _pyplot()
+    plt = pyplot()
     cd, cl = bank.series.double().numpy()
     t = np.arange(cd.size) * bank.config.dt
     fig, axes = plt.subplots(2, 1, figsize=(8, 5), sharex=True)

@@ -14,6 +14,7 @@ import torch
 
 from .solver import CylinderFlow, FlowState, SolverConfig
 from .solver.bank import BankSettings, StartBank, generate
+from .solver.lattice import momentum
 
 REFERENCE = {"mean_cd": 3.205, "strouhal": 0.300, "cl_amplitude": 1.05, "symmetric_cd": 2.933}
 #: Relative tolerances of the accuracy bar (issue 2).
@@ -29,9 +30,7 @@ def box_mass_flux(flow: CylinderFlow, state: FlowState, box) -> torch.Tensor:
     """
     i0, i1, j0, j1 = box
     f = state.populations
-    f0, f1, f2, f3, f4, f5, f6, f7, f8 = f.unbind(1)
-    jx = (f1 + f5 + f8) - (f3 + f6 + f7)
-    jy = (f2 + f5 + f6) - (f4 + f7 + f8)
+    jx, jy = momentum(f)
     fluid = (~flow._solid).to(f.dtype)
     jx, jy = jx * fluid, jy * fluid
 

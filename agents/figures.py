@@ -4,14 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
+from afc_graph.plots import pyplot as _plt
 
 
 def time_series(res, symmetric_cd, training_t_end, path, label):

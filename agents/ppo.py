@@ -137,7 +137,7 @@ class Trainer:
         self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=cfg.actor_lr)
         self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=cfg.critic_lr)
         self.noise = torch.Generator().manual_seed(cfg.seed + 1)
-        self.env._generator.manual_seed(cfg.seed + 2)
+        self.env.phase_generator.manual_seed(cfg.seed + 2)
         self.iteration, self.history = 0, []
         if ckpt is not None:
             self._restore(ckpt)
@@ -312,7 +312,7 @@ class Trainer:
             "actor_opt": self.actor_opt.state_dict(),
             "critic_opt": self.critic_opt.state_dict(),
             "rng": {"torch": torch.get_rng_state(), "noise": self.noise.get_state(),
-                    "phases": self.env._generator.get_state()},
+                    "phases": self.env.phase_generator.get_state()},
             "history": self.history,
         }
 
@@ -323,7 +323,7 @@ class Trainer:
         self.critic_opt.load_state_dict(ckpt["critic_opt"])
         torch.set_rng_state(ckpt["rng"]["torch"])
         self.noise.set_state(ckpt["rng"]["noise"])
-        self.env._generator.set_state(ckpt["rng"]["phases"])
+        self.env.phase_generator.set_state(ckpt["rng"]["phases"])
         self.iteration = int(ckpt["iteration"])
         self.history = list(ckpt["history"])
 

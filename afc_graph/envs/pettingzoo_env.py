@@ -68,7 +68,7 @@ class CylinderParallelEnv(ParallelEnv):
     def reset(self, seed=None, options=None):
         phase = (options or {}).get("phase")
         if seed is not None:
-            self.core._generator.manual_seed(int(seed))
+            self.core.phase_generator.manual_seed(int(seed))
         self.core.reset_at([0], None if phase is None else [int(phase)])
         self.agents = list(self.possible_agents)
         obs = self._split(self.core.observe())

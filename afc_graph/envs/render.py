@@ -7,11 +7,11 @@ import numpy as np
 
 def render_flow(env, index: int = 0, width_px: int = 960) -> np.ndarray:
     """RGB array ``(H, W, 3)`` uint8 of flow ``index`` of a :class:`CylinderEnv`."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     from matplotlib.patches import Circle, Wedge
+
+    from ..plots import pyplot
+
+    plt = pyplot()
 
     flow = env.flow
     geo = flow.geometry

@@ -82,7 +82,8 @@ class CylinderEnv:
         self.reward_fn = DragLiftReward(r.kind, r.alpha, r.ema_time, config.dt, cd_nc, cd_min, num_envs,
                                         self.device, dtype)
         self._phases_allowed = torch.tensor(sc.episode.start_phases, dtype=torch.long)
-        self._generator = torch.Generator().manual_seed(0)
+        #: draws the start phases; its state is part of a training checkpoint
+        self.phase_generator = torch.Generator().manual_seed(0)
         self.pressure_reference = torch.zeros(self.layout.num_probes, dtype=dtype, device=self.device)
         if sc.observation.pressure_reference == "uncontrolled_mean":
             states = self.bank.initial_state(self.flow, range(self.bank.n_phases))
@@ -103,7 +104,7 @@ class CylinderEnv:
     def reset(self, seed: int | None = None) -> torch.Tensor:
         """Restart every flow at a bank phase drawn from ``episode.start_phases`` (seeded if ``seed`` given)."""
         if seed is not None:
-            self._generator.manual_seed(int(seed))
+            self.phase_generator.manual_seed(int(seed))
         self.reset_at(torch.arange(self.num_envs))
         return self.observe()
 
@@ -111,7 +112,7 @@ class CylinderEnv:
         """Restart the flows ``indices`` at bank ``phases`` (default: drawn from the allowed phases)."""
         idx = torch.as_tensor(indices, dtype=torch.long).reshape(-1)
         if phases is None:
-            pick = torch.randint(len(self._phases_allowed), (idx.numel(),), generator=self._generator)
+            pick = torch.randint(len(self._phases_allowed), (idx.numel(),), generator=self.phase_generator)
             phases = self._phases_allowed[pick]
         phases = torch.as_tensor(phases, dtype=torch.long).reshape(-1)
         self.state = self.bank.reset_at(self.flow, self.state, idx.to(self.device), phases)

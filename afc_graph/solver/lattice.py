@@ -41,13 +41,18 @@ def equilibrium(rho: torch.Tensor, ux: torch.Tensor, uy: torch.Tensor) -> torch.
     return torch.stack(out, dim=1)
 
 
+def momentum(f: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Momentum density ``jx, jy`` (each ``(B, X, Y)``) of populations ``f`` of shape ``(B, 9, X, Y)``."""
+    _, f1, f2, f3, f4, f5, f6, f7, f8 = f.unbind(1)
+    return (f1 + f5 + f8) - (f3 + f6 + f7), (f2 + f5 + f6) - (f4 + f7 + f8)
+
+
 def moments(f: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Density and velocity of populations ``f`` of shape ``(B, 9, X, Y)``.
 
     Returns ``rho, ux, uy`` each ``(B, X, Y)``.
     """
     f0, f1, f2, f3, f4, f5, f6, f7, f8 = f.unbind(1)
-    rho = f0 + f1 + f2 + f3 + f4 + f5 + f6 + f7 + f8
-    jx = (f1 + f5 + f8) - (f3 + f6 + f7)
-    jy = (f2 + f5 + f6) - (f4 + f7 + f8)
+    rho = f0 + f1 + f2 + f3 + f4 + f5 + f6 + f7 + f8  # this summation order is the one all results used
+    jx, jy = momentum(f)
     return rho, jx / rho, jy / rho

@@ -38,7 +38,7 @@ from .config import SolverConfig
 from .flow import CylinderFlow, FlowState
 from .geometry import build_geometry
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: states hold post-collision populations
 CACHE_ENV = "AFC_GRAPH_CACHE"
 
 

@@ -8,6 +8,8 @@ from dataclasses import dataclass
 
 #: Resolution at which the accuracy bar of docs/validation.md is met.
 DEFAULT_CELLS_PER_DIAMETER = 30
+#: Interpolated bounce-back schemes for the cylinder.
+INTERPOLATIONS = ("linear", "quadratic")
 
 
 class ConfigError(ValueError):
@@ -50,6 +52,8 @@ class SolverConfig:
         trt_max_tau_minus: upper bound on the odd-moment relaxation time; where
             ``trt_magic`` would exceed it (tau close to 1/2), Lambda is lowered to
             meet it (default 2: at 10 cells/D, Lambda = 3/16 went unstable at the inlet).
+        cylinder_interpolation: interpolated bounce-back on the cylinder, ``"linear"`` or
+            ``"quadratic"`` (Bouzidi, Firdaouss & Lallemand 2001; default ``"linear"``).
         cylinder: False gives an empty channel (Poiseuille verification; no jets).
         perturbation: amplitude, relative to ``U_b``, of the vortex-pair perturbation
             added to the initial Poiseuille flow behind the cylinder to trigger
@@ -71,6 +75,7 @@ class SolverConfig:
     sponge_viscosity_factor: float = 8.0
     trt_magic: float = 3.0 / 16.0
     trt_max_tau_minus: float = 2.0
+    cylinder_interpolation: str = "linear"
     perturbation: float = 0.1
 
     def __post_init__(self) -> None:
@@ -98,6 +103,8 @@ class SolverConfig:
         _check(_real(self.trt_magic) and 0.0 < self.trt_magic <= 1.0, "trt_magic", "a number in (0, 1]", self.trt_magic)
         _check(_real(self.trt_max_tau_minus) and self.trt_max_tau_minus > 0.5, "trt_max_tau_minus", "a number > 0.5",
                self.trt_max_tau_minus)
+        _check(self.cylinder_interpolation in INTERPOLATIONS, "cylinder_interpolation",
+               " or ".join(repr(k) for k in INTERPOLATIONS), self.cylinder_interpolation)
         _check(_real(self.perturbation) and 0.0 <= self.perturbation <= 0.5, "perturbation", "a number in [0, 0.5]",
                self.perturbation)
         tau = 3.0 * self.viscosity_lattice + 0.5

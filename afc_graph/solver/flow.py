@@ -51,7 +51,8 @@ class FlowState:
     """State of a batch of B flows.
 
     Attributes:
-        populations: ``(B, 9, X, Y)`` lattice populations.
+        populations: ``(B, 9, X, Y)`` post-collision lattice populations (their density and
+            momentum are those of the flow: the collision conserves both).
         jet_strength: ``(B,)`` applied (smoothed) mass flux Q_1 of the upper jet, U_b D units
             (the lower jet carries ``-Q_1``).
         step: ``(B,)`` int64 solver steps taken since the state's time origin.
@@ -102,6 +103,8 @@ class CylinderFlow:
         self._target = as_t(links.target, torch.long)
         self._source1 = as_t(links.source1, torch.long)
         self._source2 = as_t(links.source2, torch.long)
+        self._source3 = as_t(links.source3, torch.long)
+        self._weight3 = as_t(links.weight3)
         self._weight1 = as_t(links.weight1)
         self._weight2 = as_t(links.weight2)
         self._wall_term = as_t(links.wall_term)
@@ -121,6 +124,7 @@ class CylinderFlow:
         omega_minus = 1.0 / tau_minus
         self._omega_plus = as_t(omega_plus).view(1, 1, g.nx, 1)
         self._omega_minus = as_t(omega_minus).view(1, 1, g.nx, 1)
+        self._build_boundary_tables(as_t, omega_plus, omega_minus)
         # Force scale: C = F / (rho U^2 D / 2); the half domain carries half the drag.
         self._force_scale = (2.0 if cfg.symmetric else 1.0) / (0.5 * cfg.lattice_velocity**2 * g.n)
         tau_s = cfg.jet_time_constant
@@ -129,41 +133,90 @@ class CylinderFlow:
         if compile:
             self._step_fn = _try_compile(self._step)
 
+    def _build_boundary_tables(self, as_t, omega_plus, omega_minus) -> None:
+        """Index tables of the boundary nodes: link targets and the outlet column.
+
+        The step streams by *pulling* every population from its upstream node and
+        collides in the same pass; at the ``Nb`` boundary nodes, whose incoming
+        populations come from links or the outlet condition instead, the pulled
+        populations are rebuilt and collided again (a small ``(B, 9, Nb)`` problem)
+        and written over the bulk result.
+        """
+        g = self.geometry
+        xy, ny = g.nx * g.ny, g.ny
+        links = g.links
+        link_node = links.target % xy
+        outlet_node = (g.nx - 1) * ny + np.arange(ny)
+        nodes = np.union1d(link_node, outlet_node[~g.solid[-1]])
+        pos = np.searchsorted(nodes, link_node)
+        nb = nodes.size
+        i, j = nodes // ny, nodes % ny
+        src = np.empty((9, nb), dtype=np.int64)
+        for d, (cx, cy) in enumerate(VELOCITIES):  # upstream node; wraps only where a link or the outlet overrides
+            src[d] = d * xy + ((i - cx) % g.nx) * ny + (j - cy) % ny
+        self._bnodes = as_t(nodes, torch.long)
+        self._bsrc = as_t(src.reshape(-1), torch.long)
+        self._bdest = as_t((np.arange(9)[:, None] * xy + nodes[None]).reshape(-1), torch.long)
+        self._link_slot = as_t((links.target // xy) * nb + pos, torch.long)
+        out_pos = np.searchsorted(nodes, outlet_node[~g.solid[-1]])
+        self._outlet_nodes = as_t(outlet_node[~g.solid[-1]], torch.long)
+        self._outlet_slot = [as_t(d * nb + out_pos, torch.long) for d in (3, 6, 7)]
+        self._b_omega_plus = as_t(omega_plus[i]).view(1, 1, nb)
+        self._b_omega_minus = as_t(omega_minus[i]).view(1, 1, nb)
+        solid_nodes = np.flatnonzero(g.solid.reshape(-1))
+        self._solid_dest = as_t((np.arange(9)[:, None] * xy + solid_nodes[None]).reshape(-1), torch.long)
+        self._solid_value = as_t(np.repeat(np.asarray(WEIGHTS), solid_nodes.size))
+        self._pad = ny + 1
+
     # ------------------------------------------------------------------ physics
-    def _step(self, f: torch.Tensor, q1: torch.Tensor):
-        """One collide-stream-boundary step. ``f (B, 9, X, Y)``, ``q1 (B,)`` -> ``f, force (B, 2)``."""
-        b = f.shape[0]
+    def _collide(self, f: torch.Tensor, omega_plus, omega_minus) -> torch.Tensor:
+        """TRT collision of pre-collision populations ``f (B, 9, ...)``."""
         rho, ux, uy = moments(f)
-        feq = equilibrium(rho, ux, uy)
-        neq = f - feq
+        neq = f - equilibrium(rho, ux, uy)
         neq_opp = neq[:, self._opp]
-        sym = 0.5 * (neq + neq_opp)
-        anti = 0.5 * (neq - neq_opp)
-        post = f - self._omega_plus * sym - self._omega_minus * anti
+        return f - omega_plus * (0.5 * (neq + neq_opp)) - omega_minus * (0.5 * (neq - neq_opp))
 
-        streamed = torch.stack(
-            [torch.roll(post[:, d], shifts=(cx, cy), dims=(1, 2)) if d else post[:, 0]
-             for d, (cx, cy) in enumerate(VELOCITIES)], dim=1)
+    def _step(self, f: torch.Tensor, q1: torch.Tensor):
+        """One stream-boundary-collide step of post-collision populations ``f (B, 9, X, Y)``.
 
+        ``q1 (B,)`` is the applied jet strength. Returns the new post-collision
+        populations and the force ``(B, 2)`` on the cylinder (lattice units).
+        """
+        b, _, nx, ny = f.shape
+        xy = nx * ny
+        flat = f.reshape(b, 9 * xy)
+        # Bulk: pull-stream from a zero-padded flat copy, collide, all in one pass.
+        per_d = f.reshape(b, 9, xy)
+        padded = torch.nn.functional.pad(per_d, (self._pad, self._pad))
+        pulled = torch.stack([padded[:, d, self._pad - (cx * ny + cy): self._pad - (cx * ny + cy) + xy]
+                              for d, (cx, cy) in enumerate(VELOCITIES)], dim=1).reshape(b, 9, nx, ny)
+        new = self._collide(pulled, self._omega_plus, self._omega_minus)
+
+        # Boundary nodes: pulled populations, links and the outlet rebuilt, then collided again.
+        local = flat[:, self._bsrc].reshape(b, 9, -1)
+        g1 = flat[:, self._source1]
+        value = (self._weight1 * g1 + self._weight2 * flat[:, self._source2]
+                 + self._weight3 * flat[:, self._source3]
+                 + self._wall_term + self._jet_term * q1[:, None])
+        local = local.reshape(b, -1)
         # Outlet, constant pressure (anti-bounce-back, rho = 1, velocity of the last column).
-        uxo, uyo = ux[:, -1], uy[:, -1]
+        last = f.reshape(b, 9, xy)[:, :, self._outlet_nodes]
+        _, uxo, uyo = moments(last)
         usq = 1.5 * (uxo * uxo + uyo * uyo)
-        for d in (3, 6, 7):
+        for d, slot in zip((3, 6, 7), self._outlet_slot):
             cx, cy = VELOCITIES[d]
             cu = cx * uxo + cy * uyo
-            streamed[:, d, -1] = -post[:, OPPOSITE[d], -1] + 2.0 * WEIGHTS[d] * (1.0 + 4.5 * cu * cu - usq)
-
-        flat_post = post.reshape(b, -1)
-        g1 = flat_post[:, self._source1]
-        value = (self._weight1 * g1 + self._weight2 * flat_post[:, self._source2]
-                 + self._wall_term + self._jet_term * q1[:, None])
-        flat_new = streamed.reshape(b, -1)
-        flat_new[:, self._target] = value
+            local = local.index_copy(1, slot, -last[:, OPPOSITE[d]] + 2.0 * WEIGHTS[d] * (1.0 + 4.5 * cu * cu - usq))
+        local = local.index_copy(1, self._link_slot, value)  # links last: they win at the outlet corners
+        local = self._collide(local.reshape(b, 9, -1), self._b_omega_plus, self._b_omega_minus)
+        new_flat = new.reshape(b, 9 * xy)
+        new_flat[:, self._bdest] = local.reshape(b, -1)
+        new_flat[:, self._solid_dest] = self._solid_value  # solid nodes stay at rest
 
         # Momentum exchange with the moving-wall correction on the cylinder links.
         gc, vc = g1[:, self._cyl], value[:, self._cyl]
         force = -(gc + vc) @ self._cyl_c - (q1[:, None] * (gc - vc)) @ self._cyl_uj
-        return streamed, force
+        return new, force
 
     def advance(self, state: FlowState, command: torch.Tensor, n_steps: int, check: bool = True):
         """Advance every flow ``n_steps`` solver steps with jet command ``command`` (B,) (Q_1, U_b D units).
@@ -180,7 +233,6 @@ class CylinderFlow:
             f, force = self._step_fn(f, q)
             forces.append(force)
             strengths.append(q)
-        f = torch.where(self._solid, self._rest, f)
         forces = torch.stack(forces, dim=1) * self._force_scale if forces else f.new_zeros(f.shape[0], 0, 2)
         new = FlowState(f, q, state.step + int(n_steps))
         if check:

@@ -12,12 +12,16 @@ Boundary links
 Every population that streams into a fluid node from outside the fluid (walls,
 inlet, cylinder, symmetry plane) is a *link* ``(d, node)``. Its new value is
 
-.. math:: f_d(n) = a_1 f^*_{s_1} + a_2 f^*_{s_2} + b + k\\,Q_1
+.. math:: f_d(n) = a_1 f^*_{s_1} + a_2 f^*_{s_2} + a_3 f^*_{s_3} + b + k\\,Q_1
 
-with post-collision populations ``f*`` gathered at two flat indices, a fixed
+with post-collision populations ``f*`` gathered at three flat indices, a fixed
 moving-wall term ``b`` (the inlet profile) and a jet term ``k`` per unit jet
-flux ``Q_1``. Half-way bounce-back is ``a_1 = 1, a_2 = 0``; the cylinder uses
-Bouzidi's linear interpolation with the exact link-circle intersection ``q``.
+flux ``Q_1``. Half-way bounce-back is ``a_1 = 1, a_2 = a_3 = 0``; the cylinder
+uses Bouzidi's linear (``a_3 = 0``) or quadratic interpolation
+(``SolverConfig.cylinder_interpolation``) with the exact link-circle
+intersection ``q``. Where the quadratic stencil would leave the fluid (two
+cylinders' worth of thin gaps do not occur here, but the jets' neighbourhood
+is checked all the same) the link falls back to the linear rule.
 """
 
 from __future__ import annotations
@@ -44,6 +48,8 @@ class Links:
     weight1: np.ndarray
     source2: np.ndarray
     weight2: np.ndarray
+    source3: np.ndarray  # third point of the quadratic interpolation (weight 0 elsewhere)
+    weight3: np.ndarray
     wall_term: np.ndarray  # moving-wall term of the inlet
     jet_term: np.ndarray  # moving-wall term per unit jet flux Q_1 (U_b D units)
     on_cylinder: np.ndarray  # bool: counts in the momentum exchange
@@ -167,7 +173,11 @@ def _build_links(geo: Geometry, jet_width_deg: float) -> Links:
     # Jet amplitude per unit flux: Q = A R (2 omega / pi) for u_n = A cos(pi theta / omega).
     amp_per_q = math.pi / (2 * (2 * half_width) * 0.5) * cfg.lattice_velocity
     solid = geo.solid
-    rows = {k: [] for k in ("t", "s1", "w1", "s2", "w2", "b", "k", "cyl", "jet", "ujx", "ujy")}
+    rows = {k: [] for k in _ROW_KEYS}
+    quadratic = cfg.cylinder_interpolation == "quadratic"
+
+    def fluid(i, j):
+        return 0 <= i < nx and 0 <= j < ny and not solid[i, j]
     xy = nx * ny
 
     def flat(d, i, j):
@@ -194,14 +204,7 @@ def _build_links(geo: Geometry, jet_width_deg: float) -> Links:
                 continue
             if inside_cylinder(si + 0.5, sj + 0.5):
                 q = _circle_fraction(px, py, cx, cy, xc, yc, r)
-                fi, fj = i + cx, j + cy
-                next_fluid = 0 <= fi < nx and 0 <= fj < ny and not solid[fi, fj]
-                if q < 0.5 and next_fluid:
-                    w1, s2, w2, scale = 2 * q, flat(OPP[d], fi, fj), 1 - 2 * q, 1.0
-                elif q >= 0.5:
-                    w1, s2, w2, scale = 1 / (2 * q), flat(d, i, j), 1 - 1 / (2 * q), 1 / (2 * q)
-                else:  # thin gap: plain half-way bounce-back
-                    w1, s2, w2, scale = 1.0, flat(d, i, j), 0.0, 1.0
+                w1, (s2, w2), (s3, w3), scale = _interpolation(q, d, i, j, fluid, flat, quadratic)
                 wx, wy = px - q * cx, py - q * cy
                 theta = math.atan2(wy - yc, wx - xc)
                 jet, uj = 0, (0.0, 0.0)
@@ -211,16 +214,16 @@ def _build_links(geo: Geometry, jet_width_deg: float) -> Links:
                         un = sign * amp_per_q * math.cos(math.pi * dtheta / (2 * half_width))
                         jet, uj = jet_index, (un * math.cos(theta), un * math.sin(theta))
                 k = scale * 2 * W[d] * 3 * (cx * uj[0] + cy * uj[1])
-                _append(rows, flat(d, i, j), flat(OPP[d], i, j), w1, s2, w2, 0.0, k, True, jet, uj)
+                _append(rows, flat(d, i, j), flat(OPP[d], i, j), w1, s2, w2, s3, w3, 0.0, k, True, jet, uj)
             elif sj < 0 or (sj >= ny and not cfg.symmetric):
-                _append(rows, flat(d, i, j), flat(OPP[d], i, j), 1.0, 0, 0.0, 0.0, 0.0, False, 0, (0, 0))
+                _append(rows, flat(d, i, j), flat(OPP[d], i, j), 1.0, 0, 0.0, 0, 0.0, 0.0, 0.0, False, 0, (0, 0))
             elif sj >= ny:  # symmetry plane: specular reflection
                 mi = si if 0 <= si < nx else i
-                _append(rows, flat(d, i, j), flat(MIRROR_Y[d], mi, j), 1.0, 0, 0.0, 0.0, 0.0, False, 0, (0, 0))
+                _append(rows, flat(d, i, j), flat(MIRROR_Y[d], mi, j), 1.0, 0, 0.0, 0, 0.0, 0.0, 0.0, False, 0, (0, 0))
             elif si < 0:  # inlet: moving wall with the parabolic profile at the crossing point
                 u_in = float(geo.inflow_velocity(np.array(py - cy / 2)))
                 b = 2 * W[d] * 3 * cx * u_in
-                _append(rows, flat(d, i, j), flat(OPP[d], i, j), 1.0, 0, 0.0, b, 0.0, False, 0, (0, 0))
+                _append(rows, flat(d, i, j), flat(OPP[d], i, j), 1.0, 0, 0.0, 0, 0.0, b, 0.0, False, 0, (0, 0))
             # si >= nx: outlet, handled by the pressure boundary
     links = Links(
         target=np.array(rows["t"], dtype=np.int64),
@@ -228,6 +231,8 @@ def _build_links(geo: Geometry, jet_width_deg: float) -> Links:
         weight1=np.array(rows["w1"]),
         source2=np.array(rows["s2"], dtype=np.int64),
         weight2=np.array(rows["w2"]),
+        source3=np.array(rows["s3"], dtype=np.int64),
+        weight3=np.array(rows["w3"]),
         wall_term=np.array(rows["b"]),
         jet_term=np.array(rows["k"]),
         on_cylinder=np.array(rows["cyl"], dtype=bool),
@@ -237,10 +242,37 @@ def _build_links(geo: Geometry, jet_width_deg: float) -> Links:
     return _calibrate_jets(links, geo)
 
 
-def _append(rows, t, s1, w1, s2, w2, b, k, cyl, jet, uj):
-    for key, v in zip(("t", "s1", "w1", "s2", "w2", "b", "k", "cyl", "jet", "ujx", "ujy"),
-                      (t, s1, w1, s2, w2, b, k, cyl, jet, uj[0], uj[1])):
+_ROW_KEYS = ("t", "s1", "w1", "s2", "w2", "s3", "w3", "b", "k", "cyl", "jet", "ujx", "ujy")
+
+
+def _append(rows, t, s1, w1, s2, w2, s3, w3, b, k, cyl, jet, uj):
+    for key, v in zip(_ROW_KEYS, (t, s1, w1, s2, w2, s3, w3, b, k, cyl, jet, uj[0], uj[1])):
         rows[key].append(v)
+
+
+def _interpolation(q, d, i, j, fluid, flat, quadratic):
+    """Bouzidi weights of the cylinder link ``(d, i, j)`` with wall fraction ``q``.
+
+    Returns ``w1`` (for the wall-ward population ``f*_{-d}`` at the node itself),
+    ``(s2, w2)``, ``(s3, w3)`` and the moving-wall scale. With ``d`` pointing away
+    from the wall, ``n1 = (i, j) + c_d`` and ``n2 = (i, j) + 2 c_d`` are the next
+    nodes into the fluid. The moving-wall scale keeps a uniform equilibrium flow
+    at the wall velocity exact (Lallemand & Luo 2003).
+    """
+    cx, cy = C[d]
+    n1, n2 = (i + cx, j + cy), (i + 2 * cx, j + 2 * cy)
+    zero = (flat(d, i, j), 0.0)
+    if quadratic and fluid(*n1) and fluid(*n2):
+        if q < 0.5:
+            return (q * (1 + 2 * q), (flat(OPP[d], *n1), 1 - 4 * q * q),
+                    (flat(OPP[d], *n2), -q * (1 - 2 * q)), 1.0)
+        a = 1 / (q * (2 * q + 1))
+        return a, (flat(d, i, j), (2 * q - 1) / q), (flat(d, *n1), (1 - 2 * q) / (1 + 2 * q)), a
+    if q < 0.5 and fluid(*n1):
+        return 2 * q, (flat(OPP[d], *n1), 1 - 2 * q), zero, 1.0
+    if q >= 0.5:
+        return 1 / (2 * q), (flat(d, i, j), 1 - 1 / (2 * q)), zero, 1 / (2 * q)
+    return 1.0, zero, zero, 1.0  # thin gap: plain half-way bounce-back
 
 
 def _calibrate_jets(links: Links, geo: Geometry) -> Links:

@@ -56,8 +56,9 @@ def test_mismatched_config_and_format_version_are_rejected(tmp_path, monkeypatch
     path = bank_mod.save(_small_bank(cfg), tmp_path / "b.pt")
     with pytest.raises(BankError, match="another solver configuration.*cylinder_offset"):
         bank_mod.load(path, dataclasses.replace(cfg, cylinder_offset=0.0))
-    monkeypatch.setattr(bank_mod, "FORMAT_VERSION", bank_mod.FORMAT_VERSION + 1)
-    with pytest.raises(BankError, match="format version 1"):
+    written = bank_mod.FORMAT_VERSION
+    monkeypatch.setattr(bank_mod, "FORMAT_VERSION", written + 1)
+    with pytest.raises(BankError, match=f"format version {written}, this afc-graph reads version {written + 1}"):
         bank_mod.load(path, cfg)
 
 

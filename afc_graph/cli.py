@@ -21,7 +21,8 @@ def _cmd_validate(args) -> int:
 
     result, bank = validation.validate(args.resolution, t_end=args.t_end, window=args.window, device=args.device,
                                        compile=args.compile, lattice_velocity=args.lattice_velocity,
-                                       progress=None if args.quiet else _progress)
+                                       progress=None if args.quiet else _progress,
+                                       symmetric_time=args.symmetric_time)
     if args.cache:
         path = bank_mod.save(bank, bank_mod.bank_path(bank.config, bank.settings, args.cache_dir))
         result["bank_path"] = str(path)
@@ -64,6 +65,8 @@ def add_solver_commands(sub) -> None:
     v.add_argument("--t-end", type=float, default=70.0, help="simulated t* of the uncontrolled run (default 70)")
     v.add_argument("--window", type=float, default=20.0, help="statistics window at the end of the run (default 20)")
     v.add_argument("--lattice-velocity", type=float, default=None, help="mean inflow in lattice units (default 0.05)")
+    v.add_argument("--symmetric-time", type=float, default=60.0,
+                   help="t* of the symmetric run, drag averaged over its last 10%% (default 60)")
     v.add_argument("--json", help="also write the JSON object to this file")
     v.add_argument("--out", help="directory for validation.json and the C_D/C_L figure")
     v.add_argument("--reference", default=None, help="reference CSV (t, cd, cl) drawn in the figure")

@@ -8,6 +8,7 @@ returns one flat dict (the JSON object that ``afc-graph validate`` prints).
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 
 import numpy as np
 import torch
@@ -46,14 +47,28 @@ def box_mass_flux(flow: CylinderFlow, state: FlowState, box) -> torch.Tensor:
     return out / (flow.config.lattice_velocity * flow.geometry.n)
 
 
-def measure_jet_flux(flow: CylinderFlow, state: FlowState, q1: float, duration: float = 1.0) -> dict:
-    """Mass flux through a control surface around the upper jet, for jet command ``q1``.
+def box_mass(flow: CylinderFlow, state: FlowState, box) -> torch.Tensor:
+    """Fluid mass ``(B,)`` inside ``box`` (same face coordinates as :func:`box_mass_flux`), lattice units."""
+    i0, i1, j0, j1 = box
+    rho = state.populations.sum(1)
+    return (rho[:, i0:i1, j0:j1] * (~flow._solid[i0:i1, j0:j1]).to(rho.dtype)).sum((-2, -1))
 
-    Two copies of the flow run side by side from ``state`` (first flow of the batch):
-    jets at ``q1`` and jets off. The difference of their net outflow through a box
-    enclosing the upper half of the cylinder (x in x_c -+ 0.8 D, y in [y_c, y_c + 0.9 D])
-    is the upper jet's flux; the shared cross flow cancels. Averaged over the second
-    half of ``duration`` (after the smoothing transient).
+
+def measure_jet_flux(flow: CylinderFlow, state: FlowState, q1: float, duration: float = 1.0,
+                     settle: float = 0.5) -> dict:
+    """Mass flux of the upper jet for jet command ``q1``, measured two ways over ``duration`` t*.
+
+    Two copies of the flow run side by side from ``state`` (first flow of the batch), jets at
+    ``q1`` and jets off, first for ``settle`` t* (the smoothing transient). Then, every step:
+
+    * ``jet_flux_measured``: the mass entering the fluid through the upper jet's links, counted
+      from the populations (incoming minus outgoing, :meth:`CylinderFlow.jet_mass_flux`) -- the
+      flux through the jet itself, including what the interpolated bounce-back leaks;
+    * ``box_flux_measured``: the control-volume balance of a box around the upper half of the
+      cylinder (x in x_c -+ 0.8 D, y in [y_c, y_c + 0.9 D]): outflow through its faces plus the
+      change of the mass stored inside, jets-on minus jets-off (the shared cross flow cancels).
+      It also counts the leakage of the bare wall inside the box, and the face fluxes are
+      interpolated, so it is the looser of the two.
     """
     g = flow.geometry
     xc, yc = g.cylinder_centre
@@ -61,23 +76,33 @@ def measure_jet_flux(flow: CylinderFlow, state: FlowState, q1: float, duration: 
     pair = FlowState(state.populations[:1].repeat(2, 1, 1, 1), state.jet_strength[:1].repeat(2) * 0,
                      state.step[:1].repeat(2))
     command = torch.tensor([q1, 0.0], dtype=flow.dtype, device=flow.device)
-    chunk = max(1, flow.config.steps_for(duration) // 40)
-    samples = []
-    for k in range(40):
-        pair, _ = flow.advance(pair, command, chunk)
-        if k >= 20:
-            flux = box_mass_flux(flow, pair, box)
-            samples.append(float(flux[0] - flux[1]))
-    measured = float(np.mean(samples))
-    return {"jet_flux_command": q1, "jet_flux_measured": measured, "jet_flux_error": abs(measured / q1 - 1.0)}
+    pair, _ = flow.advance(pair, command, flow.config.steps_for(settle))
+    steps = flow.config.steps_for(duration)
+    mass0 = box_mass(flow, pair, box).double()
+    outflow = torch.zeros(2, dtype=torch.float64, device=flow.device)
+    through_jet = 0.0
+    for k in range(steps):
+        before = box_mass_flux(flow, pair, box).double()
+        blended = pair.jet_strength + flow._blend * (command - pair.jet_strength)  # what the step applies
+        through_jet += float(flow.jet_mass_flux(replace(pair, jet_strength=blended))[0, 0])
+        pair, _ = flow.advance(pair, command, 1, check=k == steps - 1)
+        outflow += 0.5 * (before + box_mass_flux(flow, pair, box).double())
+    stored = (box_mass(flow, pair, box).double() - mass0) / (flow.config.lattice_velocity * g.n)
+    box_flux = (outflow + stored) / steps
+    measured, boxed = through_jet / steps, float(box_flux[0] - box_flux[1])
+    return {"jet_flux_command": q1, "jet_flux_measured": measured, "jet_flux_error": abs(measured / q1 - 1.0),
+            "box_flux_measured": boxed, "box_flux_error": abs(boxed / q1 - 1.0)}
 
 
 def validate(resolution: int, t_end: float = 70.0, window: float = 20.0, device="cpu", compile: bool = False,
-             lattice_velocity: float | None = None, progress=None) -> tuple[dict, StartBank]:
+             lattice_velocity: float | None = None, progress=None,
+             symmetric_time: float = 60.0) -> tuple[dict, StartBank]:
     """Run the validation cases at ``resolution`` cells per diameter.
 
     ``t_end`` is the simulated time of the uncontrolled run, of which the last
-    ``window`` t* give the statistics. Returns the result dict and the start bank
+    ``window`` t* give the statistics. The symmetric case runs ``symmetric_time`` t*
+    (default 60, longer than the RL banks' 40: its start-up sound has died out by
+    50 t*) and averages the last 10%. Returns the result dict and the start bank
     made on the way (so callers can cache it).
     """
     kw = {} if lattice_velocity is None else {"lattice_velocity": lattice_velocity}
@@ -85,7 +110,7 @@ def validate(resolution: int, t_end: float = 70.0, window: float = 20.0, device=
     if not t_end > window > 0:
         raise ValueError(f"validate: need t_end > window > 0, got t_end={t_end}, window={window}")
     wall0, cpu0 = time.perf_counter(), time.process_time()
-    settings = BankSettings(warmup=t_end - window, stats_window=window)
+    settings = BankSettings(warmup=t_end - window, stats_window=window, symmetric_time=symmetric_time)
     bank = generate(config, settings, device=device, progress=progress, compile=compile)
     flow = CylinderFlow(config, device=device, compile=compile)
     q_max = 0.067 * flow.geometry.q_ref

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import resource
 import statistics
 import time
 
@@ -68,6 +69,7 @@ def measure(resolution: int, batch: int, mode: str, steps: int, repeats: int, de
         "wall_s": round(wall, 4), "cpu_s": round(cpu, 4), "warmup_s": round(warmup_s, 2),
         "cell_updates_per_s": round(updates / wall), "cpu_s_per_env_tstar": round(cpu / env_tstar, 4),
         "wall_s_per_env_tstar": round(wall / env_tstar, 4), "env_tstar_per_s": round(env_tstar / wall, 3),
+        "peak_rss_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024),  # process-wide, so far
     }
 
 

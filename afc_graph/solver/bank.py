@@ -140,7 +140,7 @@ def generate(config: SolverConfig, settings: BankSettings | None = None, device=
     if not config.cylinder:
         raise ValueError("bank generation needs a cylinder: SolverConfig.cylinder must be true")
     if config.symmetric:
-        return _steady_bank(config, settings, device, progress)
+        return _steady_bank(config, settings, device, progress, compile)
     flow = CylinderFlow(config, device=device, compile=compile)
     state = flow.initial_state(1)
     zero = torch.zeros(1, device=flow.device)
@@ -186,7 +186,7 @@ def generate(config: SolverConfig, settings: BankSettings | None = None, device=
         states.append(state.populations[0].float().cpu())
         phases.append(k / settings.n_phases)
 
-    symmetric_cd = symmetric_drag(config, settings.symmetric_time, device=device, progress=progress)
+    symmetric_cd = symmetric_drag(config, settings.symmetric_time, device=device, progress=progress, compile=compile)
     return StartBank(
         config=config, settings=settings, states=torch.stack(states),
         jet_strength=torch.zeros(settings.n_phases), phases=torch.tensor(phases),
@@ -195,9 +195,9 @@ def generate(config: SolverConfig, settings: BankSettings | None = None, device=
     )
 
 
-def _steady_bank(config: SolverConfig, settings: BankSettings, device, progress) -> StartBank:
+def _steady_bank(config: SolverConfig, settings: BankSettings, device, progress, compile=False) -> StartBank:
     """The symmetric case has no shedding: every phase holds the same steady state."""
-    flow = CylinderFlow(config, device=device)
+    flow = CylinderFlow(config, device=device, compile=compile)
     state, drag = _run_steady(flow, settings.symmetric_time, progress)
     n = settings.n_phases
     stats = {"mean_cd": drag, "cd_max": drag, "cd_amplitude": 0.0, "cl_max": 0.0, "cl_amplitude": 0.0,
@@ -222,9 +222,13 @@ def _run_steady(flow: CylinderFlow, duration: float, progress=None):
     return state, float(torch.cat(tail).double().mean())
 
 
-def symmetric_drag(config: SolverConfig, duration: float, device="cpu", progress=None) -> float:
-    """Steady drag of the symmetric half-domain case at ``config``'s resolution (mean of the last 10%)."""
-    sym = CylinderFlow(dataclasses.replace(config, symmetric=True), device=device)
+def symmetric_drag(config: SolverConfig, duration: float, device="cpu", progress=None, compile=False) -> float:
+    """Steady drag of the symmetric half-domain case at ``config``'s resolution (mean of the last 10%).
+
+    The impulsive start leaves sound ringing in the channel for about 45 t*: at 30 cells/D the
+    1 t* means still swing by +-0.003 around 40 t* and settle to 1e-4 from 50 t* on.
+    """
+    sym = CylinderFlow(dataclasses.replace(config, symmetric=True), device=device, compile=compile)
     return _run_steady(sym, duration, progress)[1]
 
 

@@ -43,6 +43,10 @@ class SolverConfig:
             lower half of the channel with a symmetry plane (``cylinder_offset``
             is ignored).
         jet_width_deg: angular width of each jet (default 10).
+        jet_mass_correction: make the mass each jet injects per step exactly its command: the
+            interpolated bounce-back leaks mass where populations vary along a link (+2.0% of Q through
+            each jet at 30 cells/D, +10% at 10), so each jet's residual is spread back over its links
+            in proportion to the jet profile (default True; False reproduces the plain scheme).
         jet_time_constant: time constant, in t* units, of the exponential
             smoothing of the applied jet strength toward the command (default 0.05).
         sponge_length: length of the absorbing zone in front of the outlet (default 2).
@@ -71,6 +75,7 @@ class SolverConfig:
     cylinder: bool = True
     jet_width_deg: float = 10.0
     jet_time_constant: float = 0.05
+    jet_mass_correction: bool = True
     sponge_length: float = 2.0
     sponge_viscosity_factor: float = 8.0
     trt_magic: float = 3.0 / 16.0
@@ -93,6 +98,8 @@ class SolverConfig:
                "cylinder_offset", f"a number with |offset| <= {self.height / 2 - 0.75:.3f}", self.cylinder_offset)
         _check(isinstance(self.symmetric, bool), "symmetric", "true or false", self.symmetric)
         _check(isinstance(self.cylinder, bool), "cylinder", "true or false", self.cylinder)
+        _check(isinstance(self.jet_mass_correction, bool), "jet_mass_correction", "true or false",
+               self.jet_mass_correction)
         _check(_real(self.jet_width_deg) and 1.0 <= self.jet_width_deg <= 60.0,
                "jet_width_deg", "a number in [1, 60]", self.jet_width_deg)
         _check(_real(self.jet_time_constant) and self.jet_time_constant >= 0.0,

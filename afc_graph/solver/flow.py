@@ -115,6 +115,14 @@ class CylinderFlow:
         c = np.array(VELOCITIES, dtype=float)
         self._cyl_c = as_t(c[d_of_link[cyl]])  # (Lc, 2)
         self._cyl_uj = as_t(links.jet_velocity[cyl])  # (Lc, 2) per unit Q_1
+        # Exact jet mass flux: interpolated bounce-back leaks mass where the populations vary along
+        # a link (measured +2.0% of Q through each jet at 30 cells/D); the residual of each jet is
+        # spread back over its links in proportion to the jet profile.
+        masks = np.stack([links.jet_id == 1, links.jet_id == 2], axis=1).astype(float)  # (L, 2)
+        weight = np.abs(links.jet_term)[:, None] * masks
+        shapes = (weight / np.maximum(weight.sum(0, keepdims=True), 1e-300)).T  # (2, L)
+        self._jet_correct = cfg.jet_mass_correction and cfg.cylinder and bool(masks.any())
+        self._jet_masks, self._jet_shapes = as_t(masks), as_t(shapes)
         self._solid = as_t(g.solid, torch.bool)
         self._rest = as_t(WEIGHTS).view(9, 1, 1)
         self._opp = list(OPPOSITE)
@@ -176,6 +184,27 @@ class CylinderFlow:
         neq_opp = neq[:, self._opp]
         return f - omega_plus * (0.5 * (neq + neq_opp)) - omega_minus * (0.5 * (neq - neq_opp))
 
+    def _link_values(self, flat: torch.Tensor, q1: torch.Tensor):
+        """Wall-ward populations ``g1`` and new incoming populations of every link, each ``(B, L)``."""
+        g1 = flat[:, self._source1]
+        value = (self._weight1 * g1 + self._weight2 * flat[:, self._source2]
+                 + self._weight3 * flat[:, self._source3]
+                 + self._wall_term + self._jet_term * q1[:, None])
+        if self._jet_correct:
+            leak = (value - g1 - self._jet_term * q1[:, None]) @ self._jet_masks  # (B, 2) excess mass per jet
+            value = value - leak @ self._jet_shapes
+        return g1, value
+
+    def jet_mass_flux(self, state: FlowState) -> torch.Tensor:
+        """Mass ``(B, 2)`` that the upper and lower jet inject into the fluid in the next step, U_b D units.
+
+        Counted link by link from the populations (incoming minus outgoing), so it includes whatever
+        the interpolated bounce-back leaks; compare with ``state.jet_strength`` (upper) and its negative.
+        """
+        b = state.batch_size
+        g1, value = self._link_values(state.populations.reshape(b, -1), state.jet_strength)
+        return ((value - g1) @ self._jet_masks) / (self.config.lattice_velocity * self.geometry.n)
+
     def _step(self, f: torch.Tensor, q1: torch.Tensor):
         """One stream-boundary-collide step of post-collision populations ``f (B, 9, X, Y)``.
 
@@ -194,10 +223,7 @@ class CylinderFlow:
 
         # Boundary nodes: pulled populations, links and the outlet rebuilt, then collided again.
         local = flat[:, self._bsrc].reshape(b, 9, -1)
-        g1 = flat[:, self._source1]
-        value = (self._weight1 * g1 + self._weight2 * flat[:, self._source2]
-                 + self._weight3 * flat[:, self._source3]
-                 + self._wall_term + self._jet_term * q1[:, None])
+        g1, value = self._link_values(flat, q1)
         local = local.reshape(b, -1)
         # Outlet, constant pressure (anti-bounce-back, rho = 1, velocity of the last column).
         last = f.reshape(b, 9, xy)[:, :, self._outlet_nodes]
@@ -227,18 +253,22 @@ class CylinderFlow:
         """
         f, q = state.populations, state.jet_strength
         command = torch.as_tensor(command, dtype=self.dtype, device=self.device).reshape(-1).expand(f.shape[0])
-        forces, strengths = [], []
-        for _ in range(int(n_steps)):
+        n_steps = int(n_steps)
+        # Preallocated records: keeping one small tensor per step alive between the freed
+        # population buffers fragments the heap (RSS grew by about a population array per
+        # 4 steps in long compiled calls).
+        forces = f.new_empty(f.shape[0], n_steps, 2)
+        strength = f.new_empty(f.shape[0], n_steps)
+        for k in range(n_steps):
             q = q + self._blend * (command - q)
             f, force = self._step_fn(f, q)
-            forces.append(force)
-            strengths.append(q)
-        forces = torch.stack(forces, dim=1) * self._force_scale if forces else f.new_zeros(f.shape[0], 0, 2)
-        new = FlowState(f, q, state.step + int(n_steps))
+            forces[:, k] = force
+            strength[:, k] = q
+        forces *= self._force_scale
+        new = FlowState(f, q, state.step + n_steps)
         if check:
             self.check(new, forces)
         lift = forces[..., 1] if not self.config.symmetric else torch.zeros_like(forces[..., 1])
-        strength = torch.stack(strengths, dim=1) if strengths else forces[..., 0]
         return new, StepRecord(forces[..., 0], lift, strength)
 
     def check(self, state: FlowState, forces: torch.Tensor | None = None) -> None:

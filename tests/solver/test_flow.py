@@ -3,7 +3,7 @@ import pytest
 import torch
 
 from afc_graph.solver import CylinderFlow, FlowState, SimulationDiverged, SolverConfig
-from afc_graph.solver.lattice import equilibrium, moments
+from afc_graph.solver.lattice import OPPOSITE, VELOCITIES, WEIGHTS, equilibrium, moments
 
 
 def test_equilibrium_has_the_moments_it_was_built_from():
@@ -160,3 +160,52 @@ def test_compiled_step_agrees_with_eager():
     b, rb = compiled.advance(state, q, 20)
     torch.testing.assert_close(b.populations, a.populations, rtol=1e-5, atol=1e-6)
     torch.testing.assert_close(rb.drag, ra.drag, rtol=1e-4, atol=1e-5)
+
+
+def _push_step(flow, f, q1):
+    """Textbook collide-then-push step on pre-collision populations, from the geometry's link table."""
+    post = flow._collide(f, flow._omega_plus, flow._omega_minus)
+    new = torch.stack([torch.roll(post[:, d], shifts=c, dims=(1, 2)) for d, c in enumerate(VELOCITIES)], dim=1)
+    _, ux, uy = moments(f[:, :, -1:])
+    for d in (3, 6, 7):  # outlet: anti-bounce-back at rho = 1
+        cu = VELOCITIES[d][0] * ux[:, 0] + VELOCITIES[d][1] * uy[:, 0]
+        new[:, d, -1] = -post[:, OPPOSITE[d], -1] + 2 * WEIGHTS[d] * (1 + 4.5 * cu * cu - 1.5 * (ux[:, 0] ** 2 + uy[:, 0] ** 2))
+    links, flat = flow.geometry.links, post.reshape(f.shape[0], -1)
+    value = (torch.as_tensor(links.weight1) * flat[:, links.source1] + torch.as_tensor(links.weight2) * flat[:, links.source2]
+             + torch.as_tensor(links.weight3) * flat[:, links.source3] + torch.as_tensor(links.wall_term)
+             + torch.as_tensor(links.jet_term) * q1[:, None])
+    new.reshape(f.shape[0], -1)[:, links.target] = value
+    return torch.where(flow._solid, flow._rest, new)
+
+
+@pytest.mark.parametrize("kw", [dict(), dict(symmetric=True), dict(cylinder_interpolation="quadratic")])
+def test_one_pass_step_equals_textbook_collide_and_push(kw):
+    """The pull-stream step with rebuilt boundary nodes is the textbook scheme (states are its post-collision ones)."""
+    cfg = SolverConfig(cells_per_diameter=8, jet_time_constant=0.0, jet_mass_correction=False, **kw)
+    flow = CylinderFlow(cfg, dtype=torch.float64)
+    pre = _perturbed(flow, 2).populations
+    q = torch.tensor([0.04, -0.02], dtype=torch.float64)
+    start = FlowState(flow._collide(pre, flow._omega_plus, flow._omega_minus), torch.zeros(2, dtype=torch.float64),
+                      torch.zeros(2, dtype=torch.long))
+    state, _ = flow.advance(start, q, 30)
+    for _ in range(30):
+        pre = _push_step(flow, pre, q)
+    expected = flow._collide(pre, flow._omega_plus, flow._omega_minus)
+    assert float(((state.populations - expected).abs() * ~flow._solid).max()) < 1e-12
+
+
+@pytest.mark.parametrize("symmetric", [False, True])
+def test_each_jet_injects_exactly_its_flux_and_the_plain_scheme_does_not(symmetric):
+    """Counted link by link, the corrected jets inject +-Q per step; interpolated bounce-back alone leaks."""
+    errors = {}
+    for corrected in (True, False):
+        cfg = SolverConfig(cells_per_diameter=20, symmetric=symmetric, jet_mass_correction=corrected)
+        flow = CylinderFlow(cfg, dtype=torch.float64)
+        state = flow.advance(_perturbed(flow, 2), torch.tensor([0.03, -0.02], dtype=torch.float64), 200)[0]
+        flux = flow.jet_mass_flux(state)  # (B, 2): upper, lower
+        q = state.jet_strength
+        # The half domain keeps only the lower jet (-Q); the upper one carries +Q.
+        miss = flux[:, 1] + q if symmetric else torch.cat([flux[:, 0] - q, flux[:, 1] + q])
+        errors[corrected] = float(miss.abs().max() / q.abs().min())
+    assert errors[True] < 1e-9
+    assert errors[False] > 1e-3

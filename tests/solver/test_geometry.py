@@ -6,15 +6,21 @@ import pytest
 from afc_graph.solver import SolverConfig, build_geometry
 
 
-@pytest.mark.parametrize("n", [8, 10, 20])
-def test_cylinder_links_cut_the_circle_at_q_in_0_1(n):
-    geo = build_geometry(SolverConfig(cells_per_diameter=n))
+@pytest.mark.parametrize("n, scheme", [(8, "linear"), (10, "linear"), (20, "linear"), (10, "quadratic"), (20, "quadratic")])
+def test_cylinder_links_cut_the_circle_at_q_in_0_1(n, scheme):
+    geo = build_geometry(SolverConfig(cells_per_diameter=n, cylinder_interpolation=scheme))
     links = geo.links
     cyl = links.on_cylinder
     assert cyl.sum() > 8 * n  # every boundary node has several links
     assert np.all(links.weight1[cyl] > 0)
     # Weights of the interpolation sum to one (a resting wall reflects a uniform population unchanged).
-    np.testing.assert_allclose(links.weight1 + links.weight2, 1.0, atol=1e-12)
+    np.testing.assert_allclose(links.weight1 + links.weight2 + links.weight3, 1.0, atol=1e-12)
+    two_point = cyl & (links.weight3 == 0)
+    if scheme == "linear":
+        assert two_point.sum() == cyl.sum()
+    else:  # the quadratic rule degenerates to plain bounce-back only where the wall sits half-way (q = 1/2)
+        np.testing.assert_allclose(links.weight1[two_point], 1.0, atol=1e-12)
+        assert two_point.sum() < 0.3 * cyl.sum()
 
 
 def test_jets_have_zero_net_flux_and_unit_flux_each():

@@ -42,8 +42,9 @@ def _sync(device):
         torch.cuda.synchronize()
 
 
-def measure(resolution: int, batch: int, mode: str, steps: int, repeats: int, device="cpu") -> dict:
-    cfg = SolverConfig(cells_per_diameter=resolution)
+def measure(resolution: int, batch: int, mode: str, steps: int, repeats: int, device="cpu",
+            lattice_velocity: float = 0.05) -> dict:
+    cfg = SolverConfig(cells_per_diameter=resolution, lattice_velocity=lattice_velocity)
     flow = CylinderFlow(cfg, device=device, compile=(mode == "compiled"))
     state = flow.initial_state(batch)
     command = torch.zeros(batch, device=flow.device)
@@ -65,7 +66,7 @@ def measure(resolution: int, batch: int, mode: str, steps: int, repeats: int, de
     env_tstar = steps * cfg.dt * batch
     return {
         "bench": "solver_throughput", "device": str(flow.device), "threads": torch.get_num_threads(),
-        "resolution": resolution, "B": batch, "mode": mode, "nodes": cells, "steps": steps,
+        "resolution": resolution, "lattice_velocity": lattice_velocity, "B": batch, "mode": mode, "nodes": cells, "steps": steps,
         "wall_s": round(wall, 4), "cpu_s": round(cpu, 4), "warmup_s": round(warmup_s, 2),
         "cell_updates_per_s": round(updates / wall), "cpu_s_per_env_tstar": round(cpu / env_tstar, 4),
         "wall_s_per_env_tstar": round(wall / env_tstar, 4), "env_tstar_per_s": round(env_tstar / wall, 3),
@@ -82,6 +83,7 @@ def main(argv=None) -> None:
     p.add_argument("--repeats", type=int, default=5)
     p.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's choice)")
     p.add_argument("--device", default="cpu")
+    p.add_argument("--lattice-velocity", type=float, default=0.05, help="sets the steps per t* (default 0.05)")
     args = p.parse_args(argv)
     if args.threads:
         torch.set_num_threads(args.threads)
@@ -91,7 +93,7 @@ def main(argv=None) -> None:
     for n in args.resolution:
         for b in args.batch:
             for mode in args.modes:
-                row = measure(n, b, mode, args.steps, args.repeats, args.device)
+                row = measure(n, b, mode, args.steps, args.repeats, args.device, args.lattice_velocity)
                 row["roofline_fraction"] = round(row["cell_updates_per_s"] * BYTES_PER_CELL_UPDATE / bw, 4)
                 print(json.dumps(row), flush=True)
 

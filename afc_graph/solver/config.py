@@ -45,7 +45,7 @@ class SolverConfig:
         jet_width_deg: angular width of each jet (default 10).
         jet_mass_correction: make the mass each jet injects per step exactly its command: the
             interpolated bounce-back leaks mass where populations vary along a link (+2.0% of Q through
-            each jet at 30 cells/D, +10% at 10), so each jet's residual is spread back over its links
+            each jet at 30 cells/D, +1.6% at 20), so each jet's residual is spread back over its links
             in proportion to the jet profile (default True; False reproduces the plain scheme).
         jet_time_constant: time constant, in t* units, of the exponential
             smoothing of the applied jet strength toward the command (default 0.05).

@@ -137,9 +137,9 @@ class CylinderFlow:
         self._force_scale = (2.0 if cfg.symmetric else 1.0) / (0.5 * cfg.lattice_velocity**2 * g.n)
         tau_s = cfg.jet_time_constant
         self._blend = 1.0 if tau_s == 0 else 1.0 - math.exp(-cfg.dt / tau_s)
-        self._step_fn = self._step
+        self._step_fn = self._step_eager
         if compile:
-            self._step_fn = _try_compile(self._step)
+            self._step_fn = _try_compile(self._step, self._step_eager)
 
     def _build_boundary_tables(self, as_t, omega_plus, omega_minus) -> None:
         """Index tables of the boundary nodes: link targets and the outlet column.
@@ -169,6 +169,7 @@ class CylinderFlow:
         out_pos = np.searchsorted(nodes, outlet_node[~g.solid[-1]])
         self._outlet_nodes = as_t(outlet_node[~g.solid[-1]], torch.long)
         self._outlet_slot = [as_t(d * nb + out_pos, torch.long) for d in (3, 6, 7)]
+        self._outlet_dest = [as_t(d * xy + outlet_node[~g.solid[-1]], torch.long) for d in (3, 6, 7)]
         self._b_omega_plus = as_t(omega_plus[i]).view(1, 1, nb)
         self._b_omega_minus = as_t(omega_minus[i]).view(1, 1, nb)
         solid_nodes = np.flatnonzero(g.solid.reshape(-1))
@@ -205,44 +206,70 @@ class CylinderFlow:
         g1, value = self._link_values(state.populations.reshape(b, -1), state.jet_strength)
         return ((value - g1) @ self._jet_masks) / (self.config.lattice_velocity * self.geometry.n)
 
+    def _pull(self, f: torch.Tensor) -> torch.Tensor:
+        """Every population pulled from its upstream node (wrapping where a boundary overrides it)."""
+        b, _, nx, ny = f.shape
+        xy, pad = nx * ny, self._pad
+        padded = torch.nn.functional.pad(f.reshape(b, 9, xy), (pad, pad))
+        return torch.stack([padded[:, d, pad - (cx * ny + cy): pad - (cx * ny + cy) + xy]
+                            for d, (cx, cy) in enumerate(VELOCITIES)], dim=1).reshape(b, 9, nx, ny)
+
+    def _outlet_values(self, f: torch.Tensor) -> list[torch.Tensor]:
+        """Incoming populations 3, 6, 7 of the outlet column: anti-bounce-back at rho = 1, each ``(B, ny_fluid)``."""
+        last = f.reshape(f.shape[0], 9, -1)[:, :, self._outlet_nodes]
+        _, uxo, uyo = moments(last)
+        usq = 1.5 * (uxo * uxo + uyo * uyo)
+        out = []
+        for d in (3, 6, 7):
+            cx, cy = VELOCITIES[d]
+            cu = cx * uxo + cy * uyo
+            out.append(-last[:, OPPOSITE[d]] + 2.0 * WEIGHTS[d] * (1.0 + 4.5 * cu * cu - usq))
+        return out
+
+    def _force(self, g1: torch.Tensor, value: torch.Tensor, q1: torch.Tensor) -> torch.Tensor:
+        """Momentum exchange on the cylinder links with the moving-wall correction, ``(B, 2)`` lattice units."""
+        gc, vc = g1[:, self._cyl], value[:, self._cyl]
+        return -(gc + vc) @ self._cyl_c - (q1[:, None] * (gc - vc)) @ self._cyl_uj
+
     def _step(self, f: torch.Tensor, q1: torch.Tensor):
-        """One stream-boundary-collide step of post-collision populations ``f (B, 9, X, Y)``.
+        """One stream-boundary-collide step of post-collision populations ``f (B, 9, X, Y)`` (compiled form).
 
         ``q1 (B,)`` is the applied jet strength. Returns the new post-collision
         populations and the force ``(B, 2)`` on the cylinder (lattice units).
+        Compiled, the bulk pull and collision fuse into one pass over memory; the
+        boundary nodes are then rebuilt and collided again as a small problem.
         """
-        b, _, nx, ny = f.shape
-        xy = nx * ny
-        flat = f.reshape(b, 9 * xy)
-        # Bulk: pull-stream from a zero-padded flat copy, collide, all in one pass.
-        per_d = f.reshape(b, 9, xy)
-        padded = torch.nn.functional.pad(per_d, (self._pad, self._pad))
-        pulled = torch.stack([padded[:, d, self._pad - (cx * ny + cy): self._pad - (cx * ny + cy) + xy]
-                              for d, (cx, cy) in enumerate(VELOCITIES)], dim=1).reshape(b, 9, nx, ny)
-        new = self._collide(pulled, self._omega_plus, self._omega_minus)
-
-        # Boundary nodes: pulled populations, links and the outlet rebuilt, then collided again.
-        local = flat[:, self._bsrc].reshape(b, 9, -1)
+        b = f.shape[0]
+        flat = f.reshape(b, -1)
+        new = self._collide(self._pull(f), self._omega_plus, self._omega_minus)
+        local = flat[:, self._bsrc]
         g1, value = self._link_values(flat, q1)
-        local = local.reshape(b, -1)
-        # Outlet, constant pressure (anti-bounce-back, rho = 1, velocity of the last column).
-        last = f.reshape(b, 9, xy)[:, :, self._outlet_nodes]
-        _, uxo, uyo = moments(last)
-        usq = 1.5 * (uxo * uxo + uyo * uyo)
-        for d, slot in zip((3, 6, 7), self._outlet_slot):
-            cx, cy = VELOCITIES[d]
-            cu = cx * uxo + cy * uyo
-            local = local.index_copy(1, slot, -last[:, OPPOSITE[d]] + 2.0 * WEIGHTS[d] * (1.0 + 4.5 * cu * cu - usq))
+        for slot, incoming in zip(self._outlet_slot, self._outlet_values(f)):
+            local = local.index_copy(1, slot, incoming)
         local = local.index_copy(1, self._link_slot, value)  # links last: they win at the outlet corners
         local = self._collide(local.reshape(b, 9, -1), self._b_omega_plus, self._b_omega_minus)
-        new_flat = new.reshape(b, 9 * xy)
+        new_flat = new.reshape(b, -1)
         new_flat[:, self._bdest] = local.reshape(b, -1)
         new_flat[:, self._solid_dest] = self._solid_value  # solid nodes stay at rest
+        return new, self._force(g1, value, q1)
 
-        # Momentum exchange with the moving-wall correction on the cylinder links.
-        gc, vc = g1[:, self._cyl], value[:, self._cyl]
-        force = -(gc + vc) @ self._cyl_c - (q1[:, None] * (gc - vc)) @ self._cyl_uj
-        return new, force
+    def _step_eager(self, f: torch.Tensor, q1: torch.Tensor):
+        """The same step for eager mode: boundary values written into the pulled populations, one collision.
+
+        Eagerly every intermediate is materialised anyway, and this form issues far fewer
+        small operations (at 10 cells/D the rebuilt-node form was 1.5x slower per step).
+        """
+        b = f.shape[0]
+        flat = f.reshape(b, -1)
+        pulled = self._pull(f)
+        into = pulled.reshape(b, -1)
+        g1, value = self._link_values(flat, q1)
+        for dest, incoming in zip(self._outlet_dest, self._outlet_values(f)):
+            into[:, dest] = incoming
+        into[:, self._target] = value  # links last: they win at the outlet corners
+        new = self._collide(pulled, self._omega_plus, self._omega_minus)
+        new.reshape(b, -1)[:, self._solid_dest] = self._solid_value
+        return new, self._force(g1, value, q1)
 
     def advance(self, state: FlowState, command: torch.Tensor, n_steps: int, check: bool = True):
         """Advance every flow ``n_steps`` solver steps with jet command ``command`` (B,) (Q_1, U_b D units).
@@ -392,14 +419,15 @@ class ProbeStencil:
         return cls(as_t(ii * g.ny + jj, torch.long), as_t(w, flow.dtype))
 
 
-def _try_compile(fn):
+def _try_compile(fn, eager):
+    """``torch.compile(fn)``, falling back to ``eager`` (same results) when compilation is unavailable or fails."""
     import warnings
 
     try:
         compiled = torch.compile(fn, dynamic=False)
     except Exception as exc:  # pragma: no cover - depends on the toolchain
         warnings.warn(f"torch.compile unavailable ({exc}); using eager mode", RuntimeWarning, stacklevel=3)
-        return fn
+        return eager
 
     state = {"fn": compiled}
 
@@ -409,7 +437,7 @@ def _try_compile(fn):
         except Exception as exc:  # pragma: no cover - depends on the toolchain
             warnings.warn(f"torch.compile failed ({type(exc).__name__}: {exc}); using eager mode",
                           RuntimeWarning, stacklevel=3)
-            state["fn"] = fn
-            return fn(f, q)
+            state["fn"] = eager
+            return eager(f, q)
 
     return run

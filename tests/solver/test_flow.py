@@ -209,3 +209,17 @@ def test_each_jet_injects_exactly_its_flux_and_the_plain_scheme_does_not(symmetr
         errors[corrected] = float(miss.abs().max() / q.abs().min())
     assert errors[True] < 1e-9
     assert errors[False] > 1e-3
+
+
+@pytest.mark.parametrize("symmetric", [False, True])
+def test_rebuilt_boundary_form_equals_the_eager_form(symmetric):
+    """The compiled step's form (bulk collision, boundary nodes rebuilt) and the eager form agree, uncompiled."""
+    flow = CylinderFlow(SolverConfig(cells_per_diameter=8, symmetric=symmetric), dtype=torch.float64)
+    f = a = _perturbed(flow, 2).populations
+    q = torch.tensor([0.03, -0.05], dtype=torch.float64)
+    for _ in range(30):
+        f, force_rebuilt = flow._step(f, q)
+        a, force_eager = flow._step_eager(a, q)
+    fluid = ~flow._solid
+    assert float(((f - a).abs() * fluid).max()) < 1e-12
+    torch.testing.assert_close(force_rebuilt, force_eager, rtol=0, atol=1e-12)

@@ -10,7 +10,6 @@ from __future__ import annotations
 import time
 from dataclasses import replace
 
-import numpy as np
 import torch
 
 from .solver import CylinderFlow, FlowState, SolverConfig
@@ -81,12 +80,13 @@ def measure_jet_flux(flow: CylinderFlow, state: FlowState, q1: float, duration: 
     mass0 = box_mass(flow, pair, box).double()
     outflow = torch.zeros(2, dtype=torch.float64, device=flow.device)
     through_jet = 0.0
+    face_flux = box_mass_flux(flow, pair, box).double()
     for k in range(steps):
-        before = box_mass_flux(flow, pair, box).double()
-        blended = pair.jet_strength + flow._blend * (command - pair.jet_strength)  # what the step applies
-        through_jet += float(flow.jet_mass_flux(replace(pair, jet_strength=blended))[0, 0])
+        applied = replace(pair, jet_strength=flow.applied_strength(pair.jet_strength, command))
+        through_jet += float(flow.jet_mass_flux(applied)[0, 0])
         pair, _ = flow.advance(pair, command, 1, check=k == steps - 1)
-        outflow += 0.5 * (before + box_mass_flux(flow, pair, box).double())
+        before, face_flux = face_flux, box_mass_flux(flow, pair, box).double()
+        outflow += 0.5 * (before + face_flux)
     stored = (box_mass(flow, pair, box).double() - mass0) / (flow.config.lattice_velocity * g.n)
     box_flux = (outflow + stored) / steps
     measured, boxed = through_jet / steps, float(box_flux[0] - box_flux[1])

@@ -81,11 +81,10 @@ def main(argv=None) -> None:
     for n in args.resolution:
         base = SolverConfig(cells_per_diameter=n, symmetric=symmetric)
         wall0, cpu0 = time.perf_counter(), time.process_time()
+        flow = CylinderFlow(base, compile=args.compile)
         if args.mach is None:
-            flow = CylinderFlow(base, compile=args.compile)
             rows = [(base.lattice_velocity, _measure(args.case, flow, flow.initial_state(1), args))]
         else:
-            flow = CylinderFlow(base, compile=args.compile)
             start, _, _ = _run(flow, flow.initial_state(1), args.t_end if symmetric else args.warmup)
             rows = []
             for u in args.mach:

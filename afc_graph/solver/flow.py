@@ -121,7 +121,7 @@ class CylinderFlow:
         masks = np.stack([links.jet_id == 1, links.jet_id == 2], axis=1).astype(float)  # (L, 2)
         weight = np.abs(links.jet_term)[:, None] * masks
         shapes = (weight / np.maximum(weight.sum(0, keepdims=True), 1e-300)).T  # (2, L)
-        self._jet_correct = cfg.jet_mass_correction and cfg.cylinder and bool(masks.any())
+        self._jet_correct = cfg.jet_mass_correction and bool(masks.any())
         self._jet_masks, self._jet_shapes = as_t(masks), as_t(shapes)
         self._solid = as_t(g.solid, torch.bool)
         self._rest = as_t(WEIGHTS).view(9, 1, 1)
@@ -154,22 +154,21 @@ class CylinderFlow:
         xy, ny = g.nx * g.ny, g.ny
         links = g.links
         link_node = links.target % xy
-        outlet_node = (g.nx - 1) * ny + np.arange(ny)
-        nodes = np.union1d(link_node, outlet_node[~g.solid[-1]])
+        outlet_node = ((g.nx - 1) * ny + np.arange(ny))[~g.solid[-1]]
+        nodes = np.union1d(link_node, outlet_node)
         pos = np.searchsorted(nodes, link_node)
         nb = nodes.size
         i, j = nodes // ny, nodes % ny
         src = np.empty((9, nb), dtype=np.int64)
         for d, (cx, cy) in enumerate(VELOCITIES):  # upstream node; wraps only where a link or the outlet overrides
             src[d] = d * xy + ((i - cx) % g.nx) * ny + (j - cy) % ny
-        self._bnodes = as_t(nodes, torch.long)
         self._bsrc = as_t(src.reshape(-1), torch.long)
         self._bdest = as_t((np.arange(9)[:, None] * xy + nodes[None]).reshape(-1), torch.long)
         self._link_slot = as_t((links.target // xy) * nb + pos, torch.long)
-        out_pos = np.searchsorted(nodes, outlet_node[~g.solid[-1]])
-        self._outlet_nodes = as_t(outlet_node[~g.solid[-1]], torch.long)
+        out_pos = np.searchsorted(nodes, outlet_node)
+        self._outlet_nodes = as_t(outlet_node, torch.long)
         self._outlet_slot = [as_t(d * nb + out_pos, torch.long) for d in (3, 6, 7)]
-        self._outlet_dest = [as_t(d * xy + outlet_node[~g.solid[-1]], torch.long) for d in (3, 6, 7)]
+        self._outlet_dest = [as_t(d * xy + outlet_node, torch.long) for d in (3, 6, 7)]
         self._b_omega_plus = as_t(omega_plus[i]).view(1, 1, nb)
         self._b_omega_minus = as_t(omega_minus[i]).view(1, 1, nb)
         solid_nodes = np.flatnonzero(g.solid.reshape(-1))
@@ -188,11 +187,11 @@ class CylinderFlow:
     def _link_values(self, flat: torch.Tensor, q1: torch.Tensor):
         """Wall-ward populations ``g1`` and new incoming populations of every link, each ``(B, L)``."""
         g1 = flat[:, self._source1]
+        jet = self._jet_term * q1[:, None]
         value = (self._weight1 * g1 + self._weight2 * flat[:, self._source2]
-                 + self._weight3 * flat[:, self._source3]
-                 + self._wall_term + self._jet_term * q1[:, None])
+                 + self._weight3 * flat[:, self._source3] + self._wall_term + jet)
         if self._jet_correct:
-            leak = (value - g1 - self._jet_term * q1[:, None]) @ self._jet_masks  # (B, 2) excess mass per jet
+            leak = (value - g1 - jet) @ self._jet_masks  # (B, 2) excess mass per jet
             value = value - leak @ self._jet_shapes
         return g1, value
 
@@ -271,6 +270,10 @@ class CylinderFlow:
         new.reshape(b, -1)[:, self._solid_dest] = self._solid_value
         return new, self._force(g1, value, q1)
 
+    def applied_strength(self, strength: torch.Tensor, command: torch.Tensor) -> torch.Tensor:
+        """The jet strength one solver step applies: ``strength`` relaxed toward ``command`` (time constant in t*)."""
+        return strength + self._blend * (command - strength)
+
     def advance(self, state: FlowState, command: torch.Tensor, n_steps: int, check: bool = True):
         """Advance every flow ``n_steps`` solver steps with jet command ``command`` (B,) (Q_1, U_b D units).
 
@@ -287,7 +290,7 @@ class CylinderFlow:
         forces = f.new_empty(f.shape[0], n_steps, 2)
         strength = f.new_empty(f.shape[0], n_steps)
         for k in range(n_steps):
-            q = q + self._blend * (command - q)
+            q = self.applied_strength(q, command)
             f, force = self._step_fn(f, q)
             forces[:, k] = force
             strength[:, k] = q

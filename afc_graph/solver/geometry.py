@@ -19,9 +19,8 @@ moving-wall term ``b`` (the inlet profile) and a jet term ``k`` per unit jet
 flux ``Q_1``. Half-way bounce-back is ``a_1 = 1, a_2 = a_3 = 0``; the cylinder
 uses Bouzidi's linear (``a_3 = 0``) or quadratic interpolation
 (``SolverConfig.cylinder_interpolation``) with the exact link-circle
-intersection ``q``. Where the quadratic stencil would leave the fluid (two
-cylinders' worth of thin gaps do not occur here, but the jets' neighbourhood
-is checked all the same) the link falls back to the linear rule.
+intersection ``q``. Where the quadratic stencil would leave the fluid, the
+link falls back to the linear rule.
 """
 
 from __future__ import annotations

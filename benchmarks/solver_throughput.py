@@ -1,11 +1,14 @@
-"""Solver throughput: cell updates per second and CPU seconds per env*t*, eager vs compiled.
+"""Solver throughput: cell updates per second and CPU seconds per env*t*, per backend.
+
+Backends (``--modes``): ``eager`` (torch), ``inductor`` (``torch.compile`` of the step; the
+``compiled`` rows of result files before 2026-12-14 afternoon) and ``native`` (the C kernel).
 
 Prints one JSON line per (resolution, batch, mode) and one for this machine's memory
 bandwidth, measured in the same run (a large tensor copy), so that the solver's figure
 reads as a fraction of the roofline: D2Q9 in fp32 moves at least 72 bytes per cell update
 (9 populations read and written, 4 bytes each).
 
-    python benchmarks/solver_throughput.py --resolution 20 --batch 1 4 --modes eager compiled --threads 1
+    python benchmarks/solver_throughput.py --resolution 30 40 --batch 1 4 --modes inductor native --threads 1
 """
 
 from __future__ import annotations
@@ -45,7 +48,7 @@ def _sync(device):
 def measure(resolution: int, batch: int, mode: str, steps: int, repeats: int, device="cpu",
             lattice_velocity: float = 0.05) -> dict:
     cfg = SolverConfig(cells_per_diameter=resolution, lattice_velocity=lattice_velocity)
-    flow = CylinderFlow(cfg, device=device, compile=(mode == "compiled"))
+    flow = CylinderFlow(cfg, device=device, compile={"eager": False}.get(mode, mode))
     state = flow.initial_state(batch)
     command = torch.zeros(batch, device=flow.device)
     t0 = time.perf_counter()
@@ -66,7 +69,8 @@ def measure(resolution: int, batch: int, mode: str, steps: int, repeats: int, de
     env_tstar = steps * cfg.dt * batch
     return {
         "bench": "solver_throughput", "device": str(flow.device), "threads": torch.get_num_threads(),
-        "resolution": resolution, "lattice_velocity": lattice_velocity, "B": batch, "mode": mode, "nodes": cells, "steps": steps,
+        "resolution": resolution, "lattice_velocity": lattice_velocity, "B": batch, "mode": mode,
+        "backend": flow.backend, "nodes": cells, "steps": steps,
         "wall_s": round(wall, 4), "cpu_s": round(cpu, 4), "warmup_s": round(warmup_s, 2),
         "cell_updates_per_s": round(updates / wall), "cpu_s_per_env_tstar": round(cpu / env_tstar, 4),
         "wall_s_per_env_tstar": round(wall / env_tstar, 4), "env_tstar_per_s": round(env_tstar / wall, 3),
@@ -78,7 +82,8 @@ def main(argv=None) -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--resolution", type=int, nargs="+", default=[20])
     p.add_argument("--batch", type=int, nargs="+", default=[1])
-    p.add_argument("--modes", nargs="+", choices=["eager", "compiled"], default=["eager", "compiled"])
+    p.add_argument("--modes", nargs="+", choices=["eager", "inductor", "native"],
+                   default=["eager", "inductor", "native"])
     p.add_argument("--steps", type=int, default=200, help="solver steps per timed call")
     p.add_argument("--repeats", type=int, default=5)
     p.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's choice)")

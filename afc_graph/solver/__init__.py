@@ -1,4 +1,4 @@
-"""Batched lattice-Boltzmann flow solver (pure torch, no RL imports)."""
+"""Batched lattice-Boltzmann flow solver (torch, with a native C kernel for the CPU step; no RL imports)."""
 
 from .config import DEFAULT_CELLS_PER_DIAMETER, ConfigError, SolverConfig
 from .flow import CylinderFlow, FlowState, ProbeStencil, SimulationDiverged, StepRecord

@@ -29,6 +29,8 @@ from .lattice import CS2, MIRROR_Y, OPPOSITE, VELOCITIES, WEIGHTS, equilibrium, 
 #: Density and lattice-velocity bounds outside which a flow counts as diverged.
 DENSITY_RANGE = (0.7, 1.3)
 MAX_LATTICE_SPEED = 0.45
+#: Allowed values of ``CylinderFlow(compile=...)``.
+COMPILE_MODES = (False, True, "inductor", "native")
 
 
 class SimulationDiverged(RuntimeError):
@@ -83,15 +85,21 @@ class CylinderFlow:
         config: the physical set-up and resolution.
         device: torch device (default ``"cpu"``).
         dtype: floating dtype of the populations (default float32; float64 for tests).
-        compile: wrap the single step in :func:`torch.compile` (default False). Falls back
-            to eager mode, with a warning, when compilation is unavailable.
+        compile: compiled step (default False: eager torch). ``"native"``: the C kernel of
+            :mod:`~afc_graph.solver.native` (CPU only; one pass per step, ``n_steps`` steps
+            per call); ``"inductor"``: :func:`torch.compile` of the step; ``True``: native on
+            the CPU, inductor elsewhere. Falls back, with a warning, to inductor and then
+            eager mode when a compiler is unavailable. ``backend`` says which one runs.
 
     Shapes:
         state populations ``(B, 9, X, Y)``; commands and jet strengths ``(B,)``;
         probe pressures ``(B, P)``.
     """
 
-    def __init__(self, config: SolverConfig | None = None, device="cpu", dtype=torch.float32, compile: bool = False):
+    def __init__(self, config: SolverConfig | None = None, device="cpu", dtype=torch.float32,
+                 compile: bool | str = False):
+        if compile not in COMPILE_MODES:
+            raise ValueError(f"CylinderFlow.compile: got {compile!r}, allowed: False, True, 'inductor', 'native'")
         self.config = config or SolverConfig()
         self.device = torch.device(device)
         self.dtype = dtype
@@ -137,9 +145,14 @@ class CylinderFlow:
         self._force_scale = (2.0 if cfg.symmetric else 1.0) / (0.5 * cfg.lattice_velocity**2 * g.n)
         tau_s = cfg.jet_time_constant
         self._blend = 1.0 if tau_s == 0 else 1.0 - math.exp(-cfg.dt / tau_s)
-        self._step_fn = self._step_eager
-        if compile:
+        self._step_fn, self._native, self.backend = self._step_eager, None, "eager"
+        if compile is True or compile == "native":
+            self._native = self._try_native(explicit=compile == "native")
+            if self._native is not None:
+                self.backend = "native"
+        if compile and self._native is None:
             self._step_fn = _try_compile(self._step, self._step_eager)
+            self.backend = "inductor"
 
     def _build_boundary_tables(self, as_t, omega_plus, omega_minus) -> None:
         """Index tables of the boundary nodes: link targets and the outlet column.
@@ -175,6 +188,37 @@ class CylinderFlow:
         self._solid_dest = as_t((np.arange(9)[:, None] * xy + solid_nodes[None]).reshape(-1), torch.long)
         self._solid_value = as_t(np.repeat(np.asarray(WEIGHTS), solid_nodes.size))
         self._pad = ny + 1
+
+    def _try_native(self, explicit: bool):
+        """The native stepper, or ``None`` (with a warning if asked for explicitly) where it cannot run."""
+        from . import native
+
+        if self.device.type != "cpu":
+            if explicit:
+                raise ValueError(f"CylinderFlow.compile='native' runs on the CPU only (device {self.device}); "
+                                 "use compile=True or 'inductor'")
+            return None
+        g = self.geometry
+        shapes = (self._jet_shapes * self._jet_masks.T).sum(0)  # each link belongs to at most one jet
+        jet_id = torch.as_tensor(np.asarray(g.links.jet_id), dtype=torch.long)
+        tables = dict(
+            nx=g.nx, ny=g.ny, omega_plus=self._omega_plus.reshape(-1), omega_minus=self._omega_minus.reshape(-1),
+            n_links=self._target.numel(), source1=self._source1, source2=self._source2, source3=self._source3,
+            weight1=self._weight1, weight2=self._weight2, weight3=self._weight3, wall_term=self._wall_term,
+            jet_term=self._jet_term, jet_id=jet_id, jet_shape=shapes, jet_correct=int(self._jet_correct),
+            link_slot=self._link_slot, n_cylinder=self._cyl.numel(), cylinder=self._cyl, cylinder_c=self._cyl_c,
+            cylinder_uj=self._cyl_uj, n_boundary=self._b_omega_plus.numel(), bsrc=self._bsrc, bdest=self._bdest,
+            b_omega_plus=self._b_omega_plus.reshape(-1), b_omega_minus=self._b_omega_minus.reshape(-1),
+            n_outlet=self._outlet_nodes.numel(), outlet_node=self._outlet_nodes, outlet_slot=torch.cat(self._outlet_slot),
+            n_solid=int(g.solid.sum()), solid_node=torch.as_tensor(np.flatnonzero(g.solid.reshape(-1))),
+            scratch=torch.empty(self._target.numel() + self._bsrc.numel(), dtype=self.dtype))
+        try:
+            return native.NativeStepper(self, tables)
+        except native.NativeUnavailable as exc:
+            import warnings
+
+            warnings.warn(f"native kernel unavailable ({exc}); using torch.compile", RuntimeWarning, stacklevel=3)
+            return None
 
     # ------------------------------------------------------------------ physics
     def _collide(self, f: torch.Tensor, omega_plus, omega_minus) -> torch.Tensor:
@@ -287,13 +331,16 @@ class CylinderFlow:
         # Preallocated records: keeping one small tensor per step alive between the freed
         # population buffers fragments the heap (RSS grew by about a population array per
         # 4 steps in long compiled calls).
-        forces = f.new_empty(f.shape[0], n_steps, 2)
-        strength = f.new_empty(f.shape[0], n_steps)
-        for k in range(n_steps):
-            q = self.applied_strength(q, command)
-            f, force = self._step_fn(f, q)
-            forces[:, k] = force
-            strength[:, k] = q
+        if self._native is not None and n_steps > 0:
+            f, q, forces, strength = self._native.advance(f, q, command, n_steps, self._blend)
+        else:
+            forces = f.new_empty(f.shape[0], n_steps, 2)
+            strength = f.new_empty(f.shape[0], n_steps)
+            for k in range(n_steps):
+                q = self.applied_strength(q, command)
+                f, force = self._step_fn(f, q)
+                forces[:, k] = force
+                strength[:, k] = q
         forces *= self._force_scale
         new = FlowState(f, q, state.step + n_steps)
         if check:

@@ -150,10 +150,10 @@ def test_probe_pressure_interpolates_bilinearly_and_rejects_points_in_the_cylind
 
 
 @pytest.mark.compile
-def test_compiled_step_agrees_with_eager():
+def test_inductor_compiled_step_agrees_with_eager():
     cfg = SolverConfig(cells_per_diameter=6)
     eager = CylinderFlow(cfg)
-    compiled = CylinderFlow(cfg, compile=True)
+    compiled = CylinderFlow(cfg, compile="inductor")
     state = eager.initial_state(2)
     q = torch.tensor([0.0, 0.05])
     a, ra = eager.advance(state, q, 20)

@@ -1,0 +1,206 @@
+/* Native CPU kernel of the afc-graph D2Q9 TRT step (afc_graph/solver/native.py builds and loads it).
+ *
+ * It performs exactly the step of CylinderFlow._step (flow.py) with the same index tables:
+ * links (interpolated bounce-back with the moving-wall and jet terms and the per-jet mass
+ * correction), momentum-exchange force, outlet anti-bounce-back, a fused pull-stream and
+ * TRT collision over every node, the boundary nodes rebuilt and collided again, solid
+ * nodes reset. Why native: torch.compile's CPU code for the fused pull + collide keeps
+ * three passes with masked loads and intermediates (measured 14 ns per node at 40 cells/D,
+ * against 4-5 ns for the single pass below).
+ *
+ * Compiled twice, with REAL = float and REAL = double (SUFFIX _f32 / _f64). Populations
+ * of one flow are one (9, X, Y) block; every index in the tables is flat in that block.
+ */
+#include <stdint.h>
+
+#ifndef REAL
+#define REAL float
+#endif
+#ifndef SUFFIX
+#define SUFFIX _f32
+#endif
+#define CAT_(a, b) a##b
+#define CAT(a, b) CAT_(a, b)
+
+/* Mirrors native.Tables (ctypes): keep the field order in step with it. */
+typedef struct {
+    int64_t nx, ny;
+    const REAL *omega_plus, *omega_minus;       /* (nx) relaxation rates per column */
+    int64_t n_links;
+    const int64_t *source1, *source2, *source3; /* (L) interpolation sources */
+    const REAL *weight1, *weight2, *weight3;    /* (L) */
+    const REAL *wall_term, *jet_term;           /* (L) */
+    const int64_t *jet_id;                      /* (L) 0: no jet, 1: upper, 2: lower */
+    const REAL *jet_shape;                      /* (L) share of its jet's residual */
+    int64_t jet_correct;
+    const int64_t *link_slot;                   /* (L) slot in the (9, Nb) boundary block */
+    int64_t n_cylinder;
+    const int64_t *cylinder;                    /* (Lc) link index */
+    const REAL *cylinder_c, *cylinder_uj;       /* (Lc, 2) */
+    int64_t n_boundary;
+    const int64_t *bsrc, *bdest;                /* (9 * Nb) pull sources and destinations */
+    const REAL *b_omega_plus, *b_omega_minus;   /* (Nb) */
+    int64_t n_outlet;
+    const int64_t *outlet_node;                 /* (No) */
+    const int64_t *outlet_slot;                 /* (3, No) slots of directions 3, 6, 7 */
+    int64_t n_solid;
+    const int64_t *solid_node;                  /* (Ns) */
+    REAL *scratch;                              /* (L + 9 Nb) */
+} Tables;
+
+/* The nine source and nine destination streams never overlap (f and o are different buffers). */
+#if defined(__clang__)
+#define VECTORIZE_SAFELY _Pragma("clang loop vectorize(assume_safety)")
+#elif defined(__GNUC__)
+#define VECTORIZE_SAFELY _Pragma("GCC ivdep")
+#else
+#define VECTORIZE_SAFELY
+#endif
+
+static const REAL W0 = (REAL)(4.0 / 9.0), W1 = (REAL)(1.0 / 9.0), W5 = (REAL)(1.0 / 36.0);
+
+/* TRT collision of the nine pulled populations p0..p8 (direction order of lattice.py). */
+#define COLLIDE(p0, p1, p2, p3, p4, p5, p6, p7, p8, wp, wm, o0, o1, o2, o3, o4, o5, o6, o7, o8) do { \
+    const REAL rho_ = p0 + p1 + p2 + p3 + p4 + p5 + p6 + p7 + p8;                               \
+    const REAL ux_ = ((p1 + p5 + p8) - (p3 + p6 + p7)) / rho_;                                    \
+    const REAL uy_ = ((p2 + p5 + p6) - (p4 + p7 + p8)) / rho_;                                    \
+    const REAL usq_ = (REAL)1.5 * (ux_ * ux_ + uy_ * uy_);                                        \
+    const REAL hp_ = (REAL)0.5 * (wp), hm_ = (REAL)0.5 * (wm);                                    \
+    const REAL r1_ = W1 * rho_, r5_ = W5 * rho_;                                                  \
+    o0 = p0 - (wp) * (p0 - W0 * rho_ * ((REAL)1 - usq_));                                          \
+    PAIR(p1, p3, ux_, r1_, o1, o3);                                                               \
+    PAIR(p2, p4, uy_, r1_, o2, o4);                                                               \
+    PAIR(p5, p7, ux_ + uy_, r5_, o5, o7);                                                         \
+    PAIR(p6, p8, uy_ - ux_, r5_, o6, o8);                                                         \
+} while (0)
+
+/* Directions i and opp(i) with c_i . u = cu and weight * rho = wr. */
+#define PAIR(pi, pj, cu, wr, oi, oj) do {                                                         \
+    const REAL even_ = (wr) * ((REAL)1 + (REAL)4.5 * (cu) * (cu) - usq_);                         \
+    const REAL odd_ = (wr) * (REAL)3 * (cu);                                                      \
+    const REAL ni_ = pi - (even_ + odd_), nj_ = pj - (even_ - odd_);                              \
+    const REAL sym_ = hp_ * (ni_ + nj_), anti_ = hm_ * (ni_ - nj_);                               \
+    oi = pi - sym_ - anti_;                                                                       \
+    oj = pj - sym_ + anti_;                                                                       \
+} while (0)
+
+/* Upstream offset of direction d in the flat (X, Y) layout: c_x * ny + c_y. */
+static inline int64_t shift(int d, int64_t ny) {
+    static const int cx[9] = {0, 1, 0, -1, 0, 1, -1, -1, 1};
+    static const int cy[9] = {0, 0, 1, 0, -1, 1, 1, -1, -1};
+    return cx[d] * ny + cy[d];
+}
+
+/* Pull + collide of every node of column x; columns 0, 1, nx-2, nx-1 clamp their reads
+ * (their out-of-range pulls feed boundary nodes, which are rebuilt afterwards). */
+static void bulk_column(const Tables *t, const REAL *restrict f, REAL *restrict o, int64_t x) {
+    const int64_t ny = t->ny, xy = t->nx * ny, base = x * ny;
+    const REAL wp = t->omega_plus[x], wm = t->omega_minus[x];
+    if (x >= 2 && x < t->nx - 2) {
+        const REAL *restrict s0 = f + base, *restrict s1 = f + xy + base - shift(1, ny),
+                   *restrict s2 = f + 2 * xy + base - shift(2, ny), *restrict s3 = f + 3 * xy + base - shift(3, ny),
+                   *restrict s4 = f + 4 * xy + base - shift(4, ny), *restrict s5 = f + 5 * xy + base - shift(5, ny),
+                   *restrict s6 = f + 6 * xy + base - shift(6, ny), *restrict s7 = f + 7 * xy + base - shift(7, ny),
+                   *restrict s8 = f + 8 * xy + base - shift(8, ny);
+        REAL *restrict d0 = o + base, *restrict d1 = o + xy + base, *restrict d2 = o + 2 * xy + base,
+             *restrict d3 = o + 3 * xy + base, *restrict d4 = o + 4 * xy + base, *restrict d5 = o + 5 * xy + base,
+             *restrict d6 = o + 6 * xy + base, *restrict d7 = o + 7 * xy + base, *restrict d8 = o + 8 * xy + base;
+        VECTORIZE_SAFELY
+        for (int64_t y = 0; y < ny; ++y) {
+            const REAL p0 = s0[y], p1 = s1[y], p2 = s2[y], p3 = s3[y], p4 = s4[y], p5 = s5[y], p6 = s6[y],
+                       p7 = s7[y], p8 = s8[y];
+            COLLIDE(p0, p1, p2, p3, p4, p5, p6, p7, p8, wp, wm,
+                    d0[y], d1[y], d2[y], d3[y], d4[y], d5[y], d6[y], d7[y], d8[y]);
+        }
+        return;
+    }
+    for (int64_t y = 0; y < ny; ++y) {
+        REAL p[9];
+        for (int d = 0; d < 9; ++d) {
+            int64_t src = base + y - shift(d, ny);
+            src = src < 0 ? 0 : (src >= xy ? xy - 1 : src);
+            p[d] = f[d * xy + src];
+        }
+        const int64_t n = base + y;
+        COLLIDE(p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8], wp, wm,
+                o[n], o[xy + n], o[2 * xy + n], o[3 * xy + n], o[4 * xy + n], o[5 * xy + n], o[6 * xy + n],
+                o[7 * xy + n], o[8 * xy + n]);
+    }
+}
+
+/* One step of one flow: post-collision f -> post-collision o; force (2) in lattice units. */
+static void step_flow(const Tables *t, const REAL *restrict f, REAL *restrict o, REAL q, REAL *force) {
+    const int64_t xy = t->nx * t->ny, nl = t->n_links, nb = t->n_boundary, no = t->n_outlet;
+    REAL *value = t->scratch, *local = t->scratch + nl;
+    REAL leak[3] = {0, 0, 0};
+    for (int64_t l = 0; l < nl; ++l) {
+        const REAL g1 = f[t->source1[l]], jet = t->jet_term[l] * q;
+        const REAL v = t->weight1[l] * g1 + t->weight2[l] * f[t->source2[l]] + t->weight3[l] * f[t->source3[l]]
+                       + t->wall_term[l] + jet;
+        value[l] = v;
+        leak[t->jet_id[l]] += v - g1 - jet;
+    }
+    if (t->jet_correct)
+        for (int64_t l = 0; l < nl; ++l)
+            if (t->jet_id[l]) value[l] -= leak[t->jet_id[l]] * t->jet_shape[l];
+    REAL fx = 0, fy = 0;
+    for (int64_t k = 0; k < t->n_cylinder; ++k) {
+        const int64_t l = t->cylinder[k];
+        const REAL g = f[t->source1[l]], v = value[l];
+        fx -= (g + v) * t->cylinder_c[2 * k] + q * (g - v) * t->cylinder_uj[2 * k];
+        fy -= (g + v) * t->cylinder_c[2 * k + 1] + q * (g - v) * t->cylinder_uj[2 * k + 1];
+    }
+    force[0] = fx;
+    force[1] = fy;
+    for (int64_t m = 0; m < 9 * nb; ++m) local[m] = f[t->bsrc[m]];
+    for (int64_t k = 0; k < no; ++k) {  /* anti-bounce-back at rho = 1 for directions 3, 6, 7 */
+        const int64_t n = t->outlet_node[k];
+        REAL p[9];
+        for (int d = 0; d < 9; ++d) p[d] = f[d * xy + n];
+        const REAL rho = p[0] + p[1] + p[2] + p[3] + p[4] + p[5] + p[6] + p[7] + p[8];
+        const REAL ux = ((p[1] + p[5] + p[8]) - (p[3] + p[6] + p[7])) / rho;
+        const REAL uy = ((p[2] + p[5] + p[6]) - (p[4] + p[7] + p[8])) / rho;
+        const REAL usq = (REAL)1.5 * (ux * ux + uy * uy);
+        const REAL cu3 = -ux, cu6 = uy - ux, cu7 = -ux - uy;
+        local[t->outlet_slot[k]] = -p[1] + 2 * W1 * ((REAL)1 + (REAL)4.5 * cu3 * cu3 - usq);
+        local[t->outlet_slot[no + k]] = -p[8] + 2 * W5 * ((REAL)1 + (REAL)4.5 * cu6 * cu6 - usq);
+        local[t->outlet_slot[2 * no + k]] = -p[5] + 2 * W5 * ((REAL)1 + (REAL)4.5 * cu7 * cu7 - usq);
+    }
+    for (int64_t l = 0; l < nl; ++l) local[t->link_slot[l]] = value[l];  /* links win at the outlet corners */
+    for (int64_t x = 0; x < t->nx; ++x) bulk_column(t, f, o, x);
+    for (int64_t k = 0; k < nb; ++k) {
+        REAL *b = local + k;
+        REAL r[9];
+        COLLIDE(b[0], b[nb], b[2 * nb], b[3 * nb], b[4 * nb], b[5 * nb], b[6 * nb], b[7 * nb], b[8 * nb],
+                t->b_omega_plus[k], t->b_omega_minus[k], r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7], r[8]);
+        for (int d = 0; d < 9; ++d) o[t->bdest[d * nb + k]] = r[d];
+    }
+    static const REAL rest[9] = {4.0 / 9.0, 1.0 / 9.0, 1.0 / 9.0, 1.0 / 9.0, 1.0 / 9.0,
+                                 1.0 / 36.0, 1.0 / 36.0, 1.0 / 36.0, 1.0 / 36.0};
+    for (int64_t k = 0; k < t->n_solid; ++k)
+        for (int d = 0; d < 9; ++d) o[d * xy + t->solid_node[k]] = rest[d];
+}
+
+/* Advance B flows n_steps steps, flow by flow (one flow's two buffers stay in cache).
+ * f_in (B, 9, X, Y) is not written; the steps alternate between buf_a and buf_b.
+ * strength (B) is relaxed toward command each step: q += blend (command - q).
+ * Writes forces (B, n_steps, 2) and applied strengths (B, n_steps); returns 0 if the
+ * final populations are in buf_a, 1 if in buf_b. */
+int64_t CAT(lbm_advance, SUFFIX)(const Tables *t, int64_t batch, int64_t n_steps, const REAL *f_in, REAL *buf_a,
+                                 REAL *buf_b, REAL *strength, const REAL *command, REAL blend, REAL *forces,
+                                 REAL *strengths) {
+    const int64_t size = 9 * t->nx * t->ny;
+    for (int64_t b = 0; b < batch; ++b) {
+        const REAL *src = f_in + b * size;
+        REAL q = strength[b];
+        for (int64_t k = 0; k < n_steps; ++k) {
+            REAL *dst = (k % 2 == 0 ? buf_a : buf_b) + b * size;
+            q = q + blend * (command[b] - q);
+            step_flow(t, src, dst, q, forces + 2 * (b * n_steps + k));
+            strengths[b * n_steps + k] = q;
+            src = dst;
+        }
+        strength[b] = q;
+    }
+    return (n_steps - 1) % 2;
+}

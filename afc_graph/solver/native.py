@@ -1,0 +1,160 @@
+"""Native CPU kernel of the solver step: build, cache and call ``lbm_kernel.c``.
+
+``torch.compile`` keeps the fused pull + TRT collision in three passes with masked loads
+on the CPU; the C kernel does the same step (same index tables as
+``CylinderFlow._step``) in one pass and runs ``n_steps`` steps per call. It is compiled
+once per machine with the system C compiler (``$CC``, default ``cc``) into the cache
+directory (``$AFC_GRAPH_CACHE`` or the user cache dir), keyed by the source, the flags,
+the compiler and the CPU; the shared object is written atomically.
+
+:func:`load` returns ``None`` (with the reason in :data:`LAST_ERROR`) where no compiler
+works; :class:`~afc_graph.solver.CylinderFlow` then falls back to ``torch.compile``.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import platform
+import subprocess
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import torch
+
+SOURCE = Path(__file__).with_name("lbm_kernel.c")
+FLAGS = ("-O3", "-std=c11", "-fPIC", "-shared", "-fno-math-errno")
+#: Tried first; dropped where the compiler rejects it.
+ARCH_FLAGS = ("-march=native",)
+_SUFFIX = {torch.float32: ("float", "_f32", ctypes.c_float), torch.float64: ("double", "_f64", ctypes.c_double)}
+_LOADED: dict = {}
+#: Why the last :func:`load` returned ``None``.
+LAST_ERROR: str | None = None
+
+
+class NativeUnavailable(RuntimeError):
+    """The native kernel could not be built or loaded (no C compiler, unsupported dtype or device)."""
+
+
+class Tables(ctypes.Structure):
+    """Mirror of the ``Tables`` struct of ``lbm_kernel.c`` (same field order)."""
+
+    _fields_ = [(name, ctypes.c_int64 if kind == "n" else ctypes.c_void_p) for name, kind in (
+        ("nx", "n"), ("ny", "n"), ("omega_plus", "p"), ("omega_minus", "p"), ("n_links", "n"),
+        ("source1", "p"), ("source2", "p"), ("source3", "p"), ("weight1", "p"), ("weight2", "p"), ("weight3", "p"),
+        ("wall_term", "p"), ("jet_term", "p"), ("jet_id", "p"), ("jet_shape", "p"), ("jet_correct", "n"),
+        ("link_slot", "p"), ("n_cylinder", "n"), ("cylinder", "p"), ("cylinder_c", "p"), ("cylinder_uj", "p"),
+        ("n_boundary", "n"), ("bsrc", "p"), ("bdest", "p"), ("b_omega_plus", "p"), ("b_omega_minus", "p"),
+        ("n_outlet", "n"), ("outlet_node", "p"), ("outlet_slot", "p"), ("n_solid", "n"), ("solid_node", "p"),
+        ("scratch", "p"))]
+
+
+def _cpu_id() -> str:
+    try:
+        info = Path("/proc/cpuinfo").read_text()
+        lines = [ln for ln in info.splitlines() if ln.startswith(("model name", "flags", "Features"))]
+        return "\n".join(sorted(set(lines)))
+    except OSError:
+        return platform.processor() or platform.machine()
+
+
+def _compiler() -> str:
+    return os.environ.get("CC", "cc")
+
+
+def _build(real: str, suffix: str, cache_dir: Path) -> Path:
+    cc = _compiler()
+    try:
+        version = subprocess.run([cc, "--version"], capture_output=True, text=True, timeout=60).stdout
+    except (OSError, subprocess.SubprocessError) as exc:
+        raise NativeUnavailable(f"no C compiler ({cc!r}: {exc})") from exc
+    source = SOURCE.read_bytes()
+    key = hashlib.sha256(b"\0".join([source, " ".join(FLAGS + ARCH_FLAGS).encode(), version.encode(),
+                                     _cpu_id().encode(), real.encode()])).hexdigest()[:16]
+    target = cache_dir / "native" / f"lbm_kernel{suffix}-{key}.so"
+    if target.exists():
+        return target
+    target.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=target.name, suffix=".tmp")
+    os.close(fd)
+    errors = []
+    try:
+        for arch in (ARCH_FLAGS, ()):
+            cmd = [cc, *FLAGS, *arch, f"-DREAL={real}", f"-DSUFFIX={suffix}", str(SOURCE), "-o", tmp]
+            run = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+            if run.returncode == 0:
+                os.replace(tmp, target)
+                return target
+            errors.append(f"{' '.join(cmd)}: {run.stderr.strip()[-500:]}")
+        raise NativeUnavailable("C compiler failed: " + " | ".join(errors))
+    finally:
+        Path(tmp).unlink(missing_ok=True)
+
+
+def load(dtype=torch.float32, cache_dir=None):
+    """The kernel's ``lbm_advance`` function for ``dtype`` (float32 or float64), or ``None`` if it cannot be built."""
+    global LAST_ERROR
+    if dtype not in _SUFFIX:
+        LAST_ERROR = f"dtype {dtype} (allowed: float32, float64)"
+        return None
+    if dtype in _LOADED:
+        return _LOADED[dtype]
+    from .bank import default_cache_dir  # the cache root shared with the start-state banks
+
+    real, suffix, c_real = _SUFFIX[dtype]
+    try:
+        path = _build(real, suffix, Path(cache_dir) if cache_dir is not None else default_cache_dir())
+        fn = getattr(ctypes.CDLL(str(path)), f"lbm_advance{suffix}")
+    except (NativeUnavailable, OSError, subprocess.SubprocessError, AttributeError) as exc:
+        LAST_ERROR = str(exc)
+        return None
+    p = ctypes.c_void_p
+    fn.argtypes = [ctypes.POINTER(Tables), ctypes.c_int64, ctypes.c_int64, p, p, p, p, p, c_real, p, p]
+    fn.restype = ctypes.c_int64
+    _LOADED[dtype] = fn
+    return fn
+
+
+class NativeStepper:
+    """The step of a :class:`~afc_graph.solver.CylinderFlow` on the native kernel (CPU, float32/float64).
+
+    Holds contiguous copies of the flow's index tables (the struct points into them).
+    Not thread-safe: one scratch buffer per stepper.
+    """
+
+    def __init__(self, flow, tables: dict):
+        if flow.device.type != "cpu":
+            raise NativeUnavailable(f"the native kernel runs on the CPU (got device {flow.device})")
+        self._fn = load(flow.dtype)
+        if self._fn is None:
+            raise NativeUnavailable(LAST_ERROR or "native kernel unavailable")
+        self.dtype = flow.dtype
+        self._keep = {}
+        struct = Tables()
+        for name, value in tables.items():
+            if isinstance(value, (int, np.integer)):
+                setattr(struct, name, int(value))
+                continue
+            t = value.detach().to("cpu").contiguous()
+            t = t.to(torch.int64) if not t.is_floating_point() else t.to(self.dtype)
+            self._keep[name] = t
+            setattr(struct, name, t.data_ptr())
+        self._struct = struct
+
+    def advance(self, populations: torch.Tensor, strength: torch.Tensor, command: torch.Tensor, n_steps: int,
+                blend: float):
+        """``n_steps`` (>= 1) steps of every flow: returns populations, final strength, forces ``(B, n, 2)``
+        (lattice units) and the applied strengths ``(B, n)``. The inputs are not modified."""
+        f = populations.contiguous()
+        b = f.shape[0]
+        bufs = (torch.empty_like(f), torch.empty_like(f) if n_steps > 1 else None)
+        q = strength.to(self.dtype).contiguous().clone()
+        cmd = command.to(self.dtype).contiguous()
+        forces = f.new_empty(b, n_steps, 2)
+        strengths = f.new_empty(b, n_steps)
+        ptr = lambda t: None if t is None else t.data_ptr()  # noqa: E731
+        which = self._fn(ctypes.byref(self._struct), b, n_steps, ptr(f), ptr(bufs[0]), ptr(bufs[1]), ptr(q),
+                         ptr(cmd), blend, ptr(forces), ptr(strengths))
+        return bufs[which], q, forces, strengths

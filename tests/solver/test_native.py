@@ -1,0 +1,73 @@
+import pytest
+import torch
+
+from afc_graph.solver import CylinderFlow, FlowState, SolverConfig, native
+
+CASES = [dict(), dict(symmetric=True), dict(cylinder_interpolation="quadratic", cylinder_offset=0.0),
+         dict(jet_mass_correction=False, jet_time_constant=0.0)]
+
+
+def _perturbed(flow, batch, seed=0):
+    state = flow.initial_state(batch)
+    g = torch.Generator().manual_seed(seed)
+    noise = 1 + 1e-3 * torch.randn(state.populations.shape, generator=g, dtype=torch.float64)
+    return FlowState(state.populations * noise.to(flow.dtype), state.jet_strength + 0.01, state.step)
+
+
+@pytest.mark.parametrize("kw", CASES)
+def test_native_kernel_equals_the_eager_step_in_float64(kw):
+    """Same scheme, same tables: only the summation order differs (round-off, 1e-12 after 41 steps)."""
+    cfg = SolverConfig(cells_per_diameter=8, **kw)
+    eager = CylinderFlow(cfg, dtype=torch.float64)
+    fast = CylinderFlow(cfg, dtype=torch.float64, compile="native")
+    assert fast.backend == "native"
+    state = _perturbed(eager, 3)
+    before = state.populations.clone()
+    command = torch.tensor([0.05, -0.03, 0.0], dtype=torch.float64)
+    a, ra = eager.advance(state, command, 41)
+    b, rb = fast.advance(state, command, 41)
+    assert torch.equal(state.populations, before)  # the input state is not written
+    assert float((a.populations - b.populations).abs().max()) < 1e-12
+    for name in ("drag", "lift", "jet_strength"):
+        torch.testing.assert_close(getattr(rb, name), getattr(ra, name), rtol=0, atol=1e-10)
+    torch.testing.assert_close(b.jet_strength, a.jet_strength, rtol=0, atol=1e-15)
+    assert torch.equal(b.step, a.step)
+
+
+def test_native_kernel_in_float32_and_with_one_or_no_step():
+    cfg = SolverConfig(cells_per_diameter=8)
+    eager, fast = CylinderFlow(cfg), CylinderFlow(cfg, compile="native")
+    state = _perturbed(eager, 2)
+    command = torch.tensor([0.04, -0.04])
+    for n in (0, 1, 2, 25):
+        a, ra = eager.advance(state, command, n)
+        b, rb = fast.advance(state, command, n)
+        assert rb.drag.shape == (2, n) and b.populations.dtype == torch.float32
+        # float32 populations (~0.1) agree to a few ulps; the forces sum thousands of them
+        torch.testing.assert_close(b.populations, a.populations, rtol=0, atol=2e-6)
+        torch.testing.assert_close(rb.drag, ra.drag, rtol=1e-4, atol=1e-4)
+
+
+def test_native_kernel_is_cached_and_a_missing_compiler_falls_back_with_a_warning(tmp_path, monkeypatch):
+    monkeypatch.setattr(native, "_LOADED", {})
+    assert native.load(torch.float64, cache_dir=tmp_path) is not None
+    built = sorted((tmp_path / "native").glob("*.so"))
+    assert len(built) == 1
+    stamp = built[0].stat().st_mtime_ns
+    monkeypatch.setattr(native, "_LOADED", {})
+    assert native.load(torch.float64, cache_dir=tmp_path) is not None
+    assert built[0].stat().st_mtime_ns == stamp  # reused, not rebuilt
+
+    monkeypatch.setattr(native, "_LOADED", {})
+    monkeypatch.setenv("CC", str(tmp_path / "no-such-compiler"))
+    monkeypatch.setenv("AFC_GRAPH_CACHE", str(tmp_path / "empty"))
+    assert native.load(torch.float32) is None
+    assert "no C compiler" in native.LAST_ERROR
+    with pytest.warns(RuntimeWarning, match="native kernel unavailable"):
+        flow = CylinderFlow(SolverConfig(cells_per_diameter=6), compile="native")
+    assert flow.backend == "inductor"  # torch.compile is lazy: nothing is compiled until a step runs
+
+
+def test_compile_argument_is_checked():
+    with pytest.raises(ValueError, match="CylinderFlow.compile: got 'fast', allowed: False, True, 'inductor', 'native'"):
+        CylinderFlow(SolverConfig(cells_per_diameter=6), compile="fast")

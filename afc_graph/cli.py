@@ -7,7 +7,7 @@ import json
 import sys
 from pathlib import Path
 
-from .solver import DEFAULT_CELLS_PER_DIAMETER
+from .solver import DEFAULT_CELLS_PER_DIAMETER, DEFAULT_LATTICE_VELOCITY
 
 
 def _progress(stage: str, t: float, total: float) -> None:
@@ -64,7 +64,8 @@ def add_solver_commands(sub) -> None:
                    f"(default {DEFAULT_CELLS_PER_DIAMETER})")
     v.add_argument("--t-end", type=float, default=70.0, help="simulated t* of the uncontrolled run (default 70)")
     v.add_argument("--window", type=float, default=20.0, help="statistics window at the end of the run (default 20)")
-    v.add_argument("--lattice-velocity", type=float, default=None, help="mean inflow in lattice units (default 0.05)")
+    v.add_argument("--lattice-velocity", type=float, default=None, help="mean inflow in lattice units (default "
+                   f"{DEFAULT_LATTICE_VELOCITY})")
     v.add_argument("--symmetric-time", type=float, default=60.0,
                    help="t* of the symmetric run, drag averaged over its last 10%% (default 60)")
     v.add_argument("--json", help="also write the JSON object to this file")
@@ -89,7 +90,8 @@ def build_parser() -> argparse.ArgumentParser:
 def common_flags(p: argparse.ArgumentParser) -> None:
     p.add_argument("--device", default="cpu", help="torch device (default cpu)")
     p.add_argument("--compile", action=argparse.BooleanOptionalAction, default=True,
-                   help="torch.compile the solver step (default on; eager fallback if unavailable)")
+                   help="compiled solver step (default on: the native C kernel on the CPU, "
+                   "torch.compile elsewhere; eager fallback if neither is available)")
     p.add_argument("--cache-dir", default=None, help="bank cache directory (default $AFC_GRAPH_CACHE or the user "
                    "cache dir)")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")

@@ -62,6 +62,17 @@ def _rescaled(state: FlowState, factor: float) -> FlowState:
     return dataclasses.replace(state, populations=f.contiguous())
 
 
+def _override(item: str):
+    """``FIELD=VALUE`` with VALUE read as JSON where it parses (numbers, true/false), else as a string."""
+    field, sep, value = item.partition("=")
+    if not sep:
+        raise SystemExit(f"--set: expected FIELD=VALUE, got {item!r}")
+    try:
+        return field, json.loads(value)
+    except json.JSONDecodeError:
+        return field, value
+
+
 def main(argv=None) -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--case", choices=["shedding", "symmetric"], required=True)
@@ -75,11 +86,14 @@ def main(argv=None) -> None:
     p.add_argument("--relax", type=float, default=10.0, help="Mach scan: t* after rescaling")
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--compile", action=argparse.BooleanOptionalAction, default=True)
+    p.add_argument("--set", nargs="+", default=[], metavar="FIELD=VALUE",
+                   help="SolverConfig overrides for every run, e.g. trt_max_tau_minus=10 lattice_velocity=0.04")
     args = p.parse_args(argv)
+    overrides = dict(_override(item) for item in args.set)
     torch.set_num_threads(args.threads)
     symmetric = args.case == "symmetric"
     for n in args.resolution:
-        base = SolverConfig(cells_per_diameter=n, symmetric=symmetric)
+        base = SolverConfig(**{"cells_per_diameter": n, "symmetric": symmetric, **overrides})
         wall0, cpu0 = time.perf_counter(), time.process_time()
         flow = CylinderFlow(base, compile=args.compile)
         if args.mach is None:
@@ -92,7 +106,7 @@ def main(argv=None) -> None:
                 rows.append((u, _measure(args.case, other, _rescaled(start, u / base.lattice_velocity), args)))
         for u, row in rows:
             print(json.dumps({"bench": "convergence_study", "case": args.case, "cells_per_diameter": n,
-                              "lattice_velocity": u, "start": "fresh" if args.mach is None else "rescaled",
+                              "lattice_velocity": u, **({"set": overrides} if overrides else {}), "start": "fresh" if args.mach is None else "rescaled",
                               **row, "wall_s": round(time.perf_counter() - wall0, 1),
                               "cpu_s": round(time.process_time() - cpu0, 1)}), flush=True)
 

@@ -6,8 +6,11 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
-#: Resolution at which the accuracy bar of docs/validation.md is met.
-DEFAULT_CELLS_PER_DIAMETER = 30
+#: Resolution and lattice velocity of the default configuration: the one docs/validation.md
+#: checks against the accuracy bar (the symmetric drag needs both: +1.7% at 30 cells/D and
+#: U = 0.05, +0.92% at 40 cells/D and U = 0.04).
+DEFAULT_CELLS_PER_DIAMETER = 40
+DEFAULT_LATTICE_VELOCITY = 0.04
 #: Interpolated bounce-back schemes for the cylinder.
 INTERPOLATIONS = ("linear", "quadratic")
 
@@ -31,7 +34,8 @@ class SolverConfig:
         reynolds: ``Re = U_b D / nu`` (default 100).
         lattice_velocity: mean inflow velocity in lattice units; sets the Mach
             number ``Ma = lattice_velocity * sqrt(3)`` and the time step
-            ``dt = lattice_velocity / cells_per_diameter`` (default 0.05; at 10
+            ``dt = lattice_velocity / cells_per_diameter`` (default
+            ``DEFAULT_LATTICE_VELOCITY``; the scenarios' coarse grids use 0.05: at 10
             cells/D, 0.1 was seen to go unstable while 0.05 ran).
         length: channel length (default 22).
         height: channel height (default 4.1).
@@ -66,7 +70,7 @@ class SolverConfig:
 
     cells_per_diameter: int = DEFAULT_CELLS_PER_DIAMETER
     reynolds: float = 100.0
-    lattice_velocity: float = 0.05
+    lattice_velocity: float = DEFAULT_LATTICE_VELOCITY
     length: float = 22.0
     height: float = 4.1
     cylinder_x: float = 2.0

@@ -120,7 +120,7 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--evaluate", action="store_true", help="evaluate the final policy and write the report")
     t.add_argument("--eval-t-end", type=float, default=100.0, help="evaluation length with --evaluate (t*)")
     common_flags(t)
-    t.set_defaults(func=_cmd_train, compile=False)
+    t.set_defaults(func=_cmd_train)
 
     e = sub.add_parser("evaluate", help="greedy rollout of a checkpoint against the baselines; tables and figures")
     e.add_argument("--checkpoint", required=True)
@@ -128,7 +128,7 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--phase", type=int, default=0, help="bank phase to start from (default 0)")
     e.add_argument("--out", required=True)
     common_flags(e)
-    e.set_defaults(func=_cmd_evaluate, compile=False)
+    e.set_defaults(func=_cmd_evaluate)
 
     i = sub.add_parser("invariance", help="closed-loop invariance experiments of one or more checkpoints",
                        description="Run original and transformed set-ups side by side in closed loop and write "

@@ -29,8 +29,8 @@ def _timed_pair(first, second, repeats):
     return [(statistics.median(rows[k][0]), statistics.median(rows[k][1])) for k in (0, 1)]
 
 
-def measure(resolution, batch, compile, repeats, cache_dir, scenario):
-    env = afc_graph.make_env(scenario, num_envs=batch, compile=compile, cache_dir=cache_dir,
+def measure(resolution, batch, mode, repeats, cache_dir, scenario):
+    env = afc_graph.make_env(scenario, num_envs=batch, compile={"eager": False}.get(mode, mode), cache_dir=cache_dir,
                              flow={"cells_per_diameter": resolution}, t_end=1000.0)
     env.reset(seed=0)
     actions = torch.zeros(batch)
@@ -42,7 +42,7 @@ def measure(resolution, batch, compile, repeats, cache_dir, scenario):
 
     (env_wall, env_cpu), (sol_wall, sol_cpu) = _timed_pair(lambda: env.step(actions), solver_only, repeats)
     return {"bench": "env_overhead", "scenario": scenario, "resolution": resolution, "B": batch,
-            "mode": "compiled" if compile else "eager", "solver_steps_per_action": env.steps_per_action,
+            "mode": mode, "backend": env.flow.backend, "solver_steps_per_action": env.steps_per_action,
             "env_step_wall_s": round(env_wall, 5), "env_step_cpu_s": round(env_cpu, 5),
             "solver_wall_s": round(sol_wall, 5), "solver_cpu_s": round(sol_cpu, 5),
             "overhead_fraction_wall": round((env_wall - sol_wall) / env_wall, 4),
@@ -54,7 +54,8 @@ def main(argv=None):
     p.add_argument("--scenario", default="cylinder11")
     p.add_argument("--resolution", type=int, nargs="+", default=[10])
     p.add_argument("--batch", type=int, nargs="+", default=[1, 8])
-    p.add_argument("--modes", nargs="+", choices=["eager", "compiled"], default=["eager"])
+    p.add_argument("--modes", nargs="+", choices=["eager", "inductor", "native"], default=["eager"],
+                   help="solver backend (result files before 2026-12-14 afternoon: 'compiled' = inductor)")
     p.add_argument("--repeats", type=int, default=9)
     p.add_argument("--threads", type=int, default=None)
     p.add_argument("--cache-dir", default=None)
@@ -64,7 +65,7 @@ def main(argv=None):
     for n in args.resolution:
         for b in args.batch:
             for mode in args.modes:
-                print(json.dumps(measure(n, b, mode == "compiled", args.repeats, args.cache_dir, args.scenario)),
+                print(json.dumps(measure(n, b, mode, args.repeats, args.cache_dir, args.scenario)),
                       flush=True)
 
 

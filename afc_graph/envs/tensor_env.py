@@ -31,7 +31,7 @@ class CylinderEnv:
         scenario: a :class:`Scenario` or a scenario name / path (``overrides`` apply then).
         num_envs: number of flows B.
         device, dtype: placement of the solver and all returned tensors.
-        compile: ``torch.compile`` the solver step.
+        compile: solver backend, as ``CylinderFlow(compile=...)``: False (eager), True, ``"native"``, ``"inductor"``.
         cache_dir: start-state bank cache (default: the user's cache directory).
         layout, graph: replace the scenario's probe layout and graph (invariance experiments).
         **overrides: scenario overrides (``t_end=2.0``, ``cells_per_diameter=12``, ...).
@@ -42,7 +42,7 @@ class CylinderEnv:
     """
 
     def __init__(self, scenario: Scenario | str = "cylinder11", num_envs: int = 1, device="cpu",
-                 dtype=torch.float32, compile: bool = False, cache_dir=None, layout: ProbeLayout | None = None,
+                 dtype=torch.float32, compile: bool | str = False, cache_dir=None, layout: ProbeLayout | None = None,
                  graph: ProbeGraph | None = None, **overrides):
         self.scenario = load_scenario(scenario, **overrides) if isinstance(scenario, (str, bytes)) or \
             hasattr(scenario, "__fspath__") else scenario
@@ -56,7 +56,8 @@ class CylinderEnv:
         self.device, self.dtype = self.flow.device, dtype
         b = sc.bank
         self.bank = load_or_generate(config, BankSettings(warmup=b.warmup, stats_window=b.stats_window,
-                                                          symmetric_time=b.symmetric_time), cache_dir=cache_dir)
+                                                          symmetric_time=b.symmetric_time), cache_dir=cache_dir,
+                                      compile=compile)
         self.layout = layout if layout is not None else sc.layout()
         self.probe_graph = graph if graph is not None else sc.probe_graph(self.layout)
         if self.probe_graph.num_nodes != self.layout.num_probes:

@@ -19,6 +19,7 @@ import os
 import platform
 import subprocess
 import tempfile
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -120,8 +121,8 @@ def load(dtype=torch.float32, cache_dir=None):
 class NativeStepper:
     """The step of a :class:`~afc_graph.solver.CylinderFlow` on the native kernel (CPU, float32/float64).
 
-    Holds contiguous copies of the flow's index tables (the struct points into them).
-    Not thread-safe: one scratch buffer per stepper.
+    Holds contiguous copies of the flow's index tables (the struct points into them) and one
+    scratch buffer per thread it splits a batch over; one ``advance`` at a time per stepper.
     """
 
     def __init__(self, flow, tables: dict):
@@ -142,11 +143,19 @@ class NativeStepper:
             self._keep[name] = t
             setattr(struct, name, t.data_ptr())
         self._struct = struct
+        self._scratch_size = self._keep["scratch"].numel()
+        self._workers: list = []  # per extra thread: (Tables copy, its scratch buffer)
+        self._pool, self._pool_size = None, 0
 
     def advance(self, populations: torch.Tensor, strength: torch.Tensor, command: torch.Tensor, n_steps: int,
-                blend: float):
+                blend: float, threads: int | None = None):
         """``n_steps`` (>= 1) steps of every flow: returns populations, final strength, forces ``(B, n, 2)``
-        (lattice units) and the applied strengths ``(B, n)``. The inputs are not modified."""
+        (lattice units) and the applied strengths ``(B, n)``. The inputs are not modified.
+
+        The flows are independent, so a batch is split over ``threads`` (default
+        ``torch.get_num_threads()``) Python threads; the kernel runs without the GIL, and the
+        results do not depend on the split.
+        """
         f = populations.contiguous()
         b = f.shape[0]
         bufs = (torch.empty_like(f), torch.empty_like(f) if n_steps > 1 else None)
@@ -154,7 +163,36 @@ class NativeStepper:
         cmd = command.to(self.dtype).contiguous()
         forces = f.new_empty(b, n_steps, 2)
         strengths = f.new_empty(b, n_steps)
-        ptr = lambda t: None if t is None else t.data_ptr()  # noqa: E731
-        which = self._fn(ctypes.byref(self._struct), b, n_steps, ptr(f), ptr(bufs[0]), ptr(bufs[1]), ptr(q),
-                         ptr(cmd), blend, ptr(forces), ptr(strengths))
+        arrays = (f, bufs[0], bufs[1], q, cmd, forces, strengths)
+        parts = max(1, min(b, threads or torch.get_num_threads()))
+        bounds = [round(k * b / parts) for k in range(parts + 1)]
+
+        def run(k: int) -> int:
+            lo, hi = bounds[k], bounds[k + 1]
+            ptrs = [None if t is None else t.data_ptr() + lo * t.stride(0) * t.element_size() for t in arrays]
+            struct = self._struct if k == 0 else self._workers[k - 1][0]
+            return self._fn(ctypes.byref(struct), hi - lo, n_steps, ptrs[0], ptrs[1], ptrs[2], ptrs[3], ptrs[4],
+                            blend, ptrs[5], ptrs[6])
+
+        if parts == 1:
+            which = run(0)
+        else:
+            self._add_workers(parts - 1)
+            if self._pool_size < parts - 1:
+                if self._pool is not None:
+                    self._pool.shutdown(wait=False)
+                self._pool = ThreadPoolExecutor(parts - 1, thread_name_prefix="afc-graph-lbm")
+                self._pool_size = parts - 1
+            others = [self._pool.submit(run, k) for k in range(1, parts)]
+            which = run(0)
+            for job in others:
+                job.result()
         return bufs[which], q, forces, strengths
+
+    def _add_workers(self, count: int) -> None:
+        """Tables for ``count`` extra threads: the same arrays, each its own scratch buffer."""
+        while len(self._workers) < count:
+            scratch = torch.empty(self._scratch_size, dtype=self.dtype)
+            struct = Tables.from_buffer_copy(self._struct)
+            struct.scratch = scratch.data_ptr()
+            self._workers.append((struct, scratch))

@@ -71,3 +71,15 @@ def test_native_kernel_is_cached_and_a_missing_compiler_falls_back_with_a_warnin
 def test_compile_argument_is_checked():
     with pytest.raises(ValueError, match="CylinderFlow.compile: got 'fast', allowed: False, True, 'inductor', 'native'"):
         CylinderFlow(SolverConfig(cells_per_diameter=6), compile="fast")
+
+
+def test_a_batch_split_over_threads_gives_the_same_result_as_one_thread():
+    """Flows are independent: the split changes nothing, to the bit."""
+    flow = CylinderFlow(SolverConfig(cells_per_diameter=8), compile="native")
+    state = _perturbed(flow, 5)
+    command = torch.linspace(-0.05, 0.05, 5)
+    one = flow._native.advance(state.populations, state.jet_strength, command, 12, flow._blend, threads=1)
+    for threads in (2, 3, 5, 8):
+        split = flow._native.advance(state.populations, state.jet_strength, command, 12, flow._blend, threads=threads)
+        for a, b in zip(one, split):
+            assert torch.equal(a, b)

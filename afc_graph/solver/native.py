@@ -105,9 +105,15 @@ def load(dtype=torch.float32, cache_dir=None):
     from .bank import default_cache_dir  # the cache root shared with the start-state banks
 
     real, suffix, c_real = _SUFFIX[dtype]
+    root = Path(cache_dir) if cache_dir is not None else default_cache_dir()
     try:
-        path = _build(real, suffix, Path(cache_dir) if cache_dir is not None else default_cache_dir())
-        fn = getattr(ctypes.CDLL(str(path)), f"lbm_advance{suffix}")
+        path = _build(real, suffix, root)
+        try:
+            lib = ctypes.CDLL(str(path))
+        except OSError:  # a damaged cache entry (e.g. truncated by a full disk): build it once more
+            path.unlink(missing_ok=True)
+            lib = ctypes.CDLL(str(_build(real, suffix, root)))
+        fn = getattr(lib, f"lbm_advance{suffix}")
     except (NativeUnavailable, OSError, subprocess.SubprocessError, AttributeError) as exc:
         LAST_ERROR = str(exc)
         return None

@@ -57,6 +57,10 @@ def test_native_kernel_is_cached_and_a_missing_compiler_falls_back_with_a_warnin
     monkeypatch.setattr(native, "_LOADED", {})
     assert native.load(torch.float64, cache_dir=tmp_path) is not None
     assert built[0].stat().st_mtime_ns == stamp  # reused, not rebuilt
+    damaged = native._build("float", "_f32", tmp_path / "other")  # built, never loaded (a loaded file stays mapped)
+    damaged.write_bytes(b"not a shared object")
+    assert native.load(torch.float32, cache_dir=tmp_path / "other") is not None  # a damaged entry is rebuilt
+    assert damaged.stat().st_size > 1000
 
     monkeypatch.setattr(native, "_LOADED", {})
     monkeypatch.setenv("CC", str(tmp_path / "no-such-compiler"))

@@ -223,3 +223,12 @@ def test_rebuilt_boundary_form_equals_the_eager_form(symmetric):
     fluid = ~flow._solid
     assert float(((f - a).abs() * fluid).max()) < 1e-12
     torch.testing.assert_close(force_rebuilt, force_eager, rtol=0, atol=1e-12)
+
+
+def test_symmetric_low_mach_run_is_not_called_diverged_by_the_half_cylinder_pressure():
+    """In the half domain the cylinder's y-force is the lattice pressure on its flat side (C ~ 1.3 / U^2),
+    not a lift: it is reported as zero and kept out of the divergence check (U = 0.03: about 1500)."""
+    flow = CylinderFlow(SolverConfig(cells_per_diameter=8, lattice_velocity=0.03, symmetric=True))
+    state, record = flow.advance(flow.initial_state(1), torch.zeros(1), 20)
+    assert torch.equal(record.lift, torch.zeros_like(record.lift))
+    assert float(record.drag.abs().max()) < 1e3

@@ -8,9 +8,9 @@ from dataclasses import dataclass
 
 #: Resolution and lattice velocity of the default configuration: the one docs/validation.md
 #: checks against the accuracy bar (the symmetric drag needs both: +1.7% at 30 cells/D and
-#: U = 0.05, +0.92% at 40 cells/D and U = 0.04).
+#: U = 0.05, +0.92% at 40 cells/D and U = 0.04, +0.78% at 40 cells/D and U = 0.03).
 DEFAULT_CELLS_PER_DIAMETER = 40
-DEFAULT_LATTICE_VELOCITY = 0.04
+DEFAULT_LATTICE_VELOCITY = 0.03
 #: Interpolated bounce-back schemes for the cylinder.
 INTERPOLATIONS = ("linear", "quadratic")
 

@@ -106,9 +106,11 @@ def test_jet_strength_follows_command_with_time_constant_in_tstar():
     for n in (8, 16):
         cfg = SolverConfig(cells_per_diameter=n, jet_time_constant=0.1)
         flow = CylinderFlow(cfg, dtype=torch.float64)
-        _, rec = flow.advance(flow.initial_state(1), torch.tensor([1.0]), cfg.steps_for(0.1))
-        # After one time constant the applied strength is 1 - 1/e of the command, at any resolution.
-        assert float(rec.jet_strength[0, -1]) == pytest.approx(1 - np.exp(-1), rel=1e-9)
+        steps = cfg.steps_for(0.1)
+        _, rec = flow.advance(flow.initial_state(1), torch.tensor([1.0]), steps)
+        # After time t the applied strength is 1 - exp(-t / tau) of the command, at any resolution
+        # (about one time constant here: t = steps * dt, rounded to whole steps).
+        assert float(rec.jet_strength[0, -1]) == pytest.approx(1 - np.exp(-steps * cfg.dt / 0.1), rel=1e-9)
 
 
 def test_divergence_is_reported_with_flow_index_time_and_quantity():

@@ -43,9 +43,10 @@ def test_native_kernel_in_float32_and_with_one_or_no_step():
         a, ra = eager.advance(state, command, n)
         b, rb = fast.advance(state, command, n)
         assert rb.drag.shape == (2, n) and b.populations.dtype == torch.float32
-        # float32 populations (~0.1) agree to a few ulps; the forces sum thousands of them
+        # float32 populations (~0.1) agree to a few ulps. C_D scales the lattice force, a sum of a few
+        # hundred link terms (round-off ~1e-6), by 1 / (U^2 n / 2) = 280 here: 1e-3 is a few times that.
         torch.testing.assert_close(b.populations, a.populations, rtol=0, atol=2e-6)
-        torch.testing.assert_close(rb.drag, ra.drag, rtol=1e-4, atol=1e-4)
+        torch.testing.assert_close(rb.drag, ra.drag, rtol=0, atol=1e-3)
 
 
 def test_native_kernel_is_cached_and_a_missing_compiler_falls_back_with_a_warning(tmp_path, monkeypatch):

@@ -162,8 +162,16 @@ class NativeStepper:
         ``torch.get_num_threads()``) Python threads; the kernel runs without the GIL, and the
         results do not depend on the split.
         """
+        shape = (9, self._struct.nx, self._struct.ny)
+        b = populations.shape[0] if populations.dim() == 4 else -1
+        if (tuple(populations.shape[1:]) != shape or populations.dtype != self.dtype
+                or populations.device.type != "cpu" or strength.numel() != b or command.numel() != b):
+            # the kernel indexes raw memory: a mismatch must stop here, not in C
+            raise ValueError(f"CylinderFlow.advance (native): populations must be a CPU {self.dtype} tensor of shape "
+                             f"(B, {', '.join(map(str, shape))}) with B jet strengths and commands; got "
+                             f"{tuple(populations.shape)} {populations.dtype} on {populations.device}, "
+                             f"{strength.numel()} strengths, {command.numel()} commands")
         f = populations.contiguous()
-        b = f.shape[0]
         bufs = (torch.empty_like(f), torch.empty_like(f) if n_steps > 1 else None)
         q = strength.to(self.dtype).contiguous().clone()
         cmd = command.to(self.dtype).contiguous()

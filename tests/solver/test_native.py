@@ -88,3 +88,13 @@ def test_a_batch_split_over_threads_gives_the_same_result_as_one_thread():
         split = flow._native.advance(state.populations, state.jet_strength, command, 12, flow._blend, threads=threads)
         for a, b in zip(one, split):
             assert torch.equal(a, b)
+
+
+def test_a_state_that_does_not_fit_the_flow_is_refused_before_the_kernel_runs():
+    flow = CylinderFlow(SolverConfig(cells_per_diameter=6), compile="native")
+    other = CylinderFlow(SolverConfig(cells_per_diameter=8)).initial_state(1)
+    with pytest.raises(ValueError, match=r"populations must be a CPU torch.float32 tensor of shape \(B, 9, 132, 25\)"):
+        flow.advance(other, torch.zeros(1), 1)
+    state = flow.initial_state(1)
+    with pytest.raises(ValueError, match="torch.float64"):
+        flow.advance(FlowState(state.populations.double(), state.jet_strength, state.step), torch.zeros(1), 1)

@@ -84,6 +84,8 @@ class StartBank:
         uncontrolled: statistics of the uncontrolled flow (``mean_cd``, ``cl_amplitude``, ``strouhal``, ...).
         symmetric_cd: steady drag of the symmetric case at the same resolution.
         series: ``(2, T)`` uncontrolled C_D, C_L over the statistics window, one value per solver step.
+        backend: the solver backend that generated it (``CylinderFlow.backend``; provenance only, not part
+            of the cache key: backends agree to round-off; ``"unknown"`` in files written before it was recorded).
     """
 
     config: SolverConfig
@@ -94,6 +96,7 @@ class StartBank:
     uncontrolled: dict
     symmetric_cd: float
     series: torch.Tensor
+    backend: str = "unknown"
 
     @property
     def n_phases(self) -> int:
@@ -191,7 +194,7 @@ def generate(config: SolverConfig, settings: BankSettings | None = None, device=
         config=config, settings=settings, states=torch.stack(states),
         jet_strength=torch.zeros(settings.n_phases), phases=torch.tensor(phases),
         uncontrolled=stats, symmetric_cd=symmetric_cd,
-        series=torch.tensor(np.stack([drag_s, lift_s]), dtype=torch.float32),
+        series=torch.tensor(np.stack([drag_s, lift_s]), dtype=torch.float32), backend=flow.backend,
     )
 
 
@@ -204,7 +207,7 @@ def _steady_bank(config: SolverConfig, settings: BankSettings, device, progress,
              "mean_cl": 0.0, "strouhal": float("nan")}
     states = state.populations[0].float().cpu().expand(n, -1, -1, -1).contiguous()
     return StartBank(config, settings, states, torch.zeros(n), torch.arange(n) / n, stats, drag,
-                     torch.tensor([[drag], [0.0]], dtype=torch.float32))
+                     torch.tensor([[drag], [0.0]], dtype=torch.float32), backend=flow.backend)
 
 
 def _run_steady(flow: CylinderFlow, duration: float, progress=None):
@@ -273,6 +276,7 @@ def save(bank: StartBank, path) -> Path:
         "symmetric_cd": float(bank.symmetric_cd),
         "series": bank.series,
         "checksum": _checksum(bank.states),
+        "backend": bank.backend,
     }
     return atomic_torch_save(payload, path)
 
@@ -311,7 +315,8 @@ def load(path, config: SolverConfig | None = None) -> StartBank:
         raise BankError(f"bank file {path}: states of shape {tuple(states.shape)} do not fit the configuration "
                         f"(expected (n, 9, {flow_shape[0]}, {flow_shape[1]}), finite)")
     return StartBank(file_config, settings, states, data["jet_strength"], data["phases"],
-                     dict(data["uncontrolled"]), float(data["symmetric_cd"]), data["series"])
+                     dict(data["uncontrolled"]), float(data["symmetric_cd"]), data["series"],
+                     str(data.get("backend", "unknown")))
 
 
 def load_or_generate(config: SolverConfig, settings: BankSettings | None = None, cache_dir=None, device="cpu",

@@ -25,6 +25,12 @@ def test_round_trip_and_reset_at(tmp_path):
     torch.testing.assert_close(loaded.states, bank.states, rtol=0, atol=0)
     assert loaded.uncontrolled == bank.uncontrolled and loaded.symmetric_cd == 2.9
     assert not list(tmp_path.glob("*.tmp"))  # atomic write leaves no temporary behind
+    native_path = bank_mod.save(dataclasses.replace(bank, backend="native"), tmp_path / "n.pt")
+    assert bank_mod.load(native_path, cfg).backend == "native"  # provenance, not part of the cache key
+    older = torch.load(native_path, weights_only=True)
+    del older["backend"]  # files written before the backend was recorded
+    torch.save(older, tmp_path / "old.pt")
+    assert bank_mod.load(tmp_path / "old.pt", cfg).backend == "unknown"
 
     flow = CylinderFlow(cfg)
     state = flow.initial_state(4)
@@ -79,6 +85,7 @@ def test_generate_cache_and_reload(tmp_path):
     assert 3.0 < bank.uncontrolled["mean_cd"] < 3.8
     assert bank.uncontrolled["strouhal"] == pytest.approx(0.30, rel=0.05)
     assert 2.8 < bank.symmetric_cd < bank.uncontrolled["mean_cd"]
+    assert bank.backend == "eager"
     again = bank_mod.load_or_generate(cfg, settings, cache_dir=tmp_path)
     torch.testing.assert_close(again.states, bank.states, rtol=0, atol=0)
     # The 8 phases are distinct states of one cycle: lift at phases 1/4 and 3/4 has opposite signs.

@@ -106,7 +106,8 @@ def main(argv=None) -> None:
                 rows.append((u, _measure(args.case, other, _rescaled(start, u / base.lattice_velocity), args)))
         for u, row in rows:
             print(json.dumps({"bench": "convergence_study", "case": args.case, "cells_per_diameter": n,
-                              "lattice_velocity": u, **({"set": overrides} if overrides else {}), "start": "fresh" if args.mach is None else "rescaled",
+                              "lattice_velocity": u, **({"set": overrides} if overrides else {}),
+                              "start": "fresh" if args.mach is None else "rescaled",
                               **row, "wall_s": round(time.perf_counter() - wall0, 1),
                               "cpu_s": round(time.process_time() - cpu0, 1)}), flush=True)
 

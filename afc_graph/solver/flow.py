@@ -185,6 +185,7 @@ class CylinderFlow:
         self._b_omega_plus = as_t(omega_plus[i]).view(1, 1, nb)
         self._b_omega_minus = as_t(omega_minus[i]).view(1, 1, nb)
         solid_nodes = np.flatnonzero(g.solid.reshape(-1))
+        self._solid_nodes = as_t(solid_nodes, torch.long)
         self._solid_dest = as_t((np.arange(9)[:, None] * xy + solid_nodes[None]).reshape(-1), torch.long)
         self._solid_value = as_t(np.repeat(np.asarray(WEIGHTS), solid_nodes.size))
         self._pad = ny + 1
@@ -198,20 +199,16 @@ class CylinderFlow:
                 raise ValueError(f"CylinderFlow.compile='native' runs on the CPU only (device {self.device}); "
                                  "use compile=True or 'inductor'")
             return None
-        g = self.geometry
         shapes = (self._jet_shapes * self._jet_masks.T).sum(0)  # each link belongs to at most one jet
-        jet_id = torch.as_tensor(np.asarray(g.links.jet_id), dtype=torch.long)
         tables = dict(
-            nx=g.nx, ny=g.ny, omega_plus=self._omega_plus.reshape(-1), omega_minus=self._omega_minus.reshape(-1),
-            n_links=self._target.numel(), source1=self._source1, source2=self._source2, source3=self._source3,
+            nx=self.nx, ny=self.ny, omega_plus=self._omega_plus.reshape(-1), omega_minus=self._omega_minus.reshape(-1),
+            source1=self._source1, source2=self._source2, source3=self._source3,
             weight1=self._weight1, weight2=self._weight2, weight3=self._weight3, wall_term=self._wall_term,
-            jet_term=self._jet_term, jet_id=jet_id, jet_shape=shapes, jet_correct=int(self._jet_correct),
-            link_slot=self._link_slot, n_cylinder=self._cyl.numel(), cylinder=self._cyl, cylinder_c=self._cyl_c,
-            cylinder_uj=self._cyl_uj, n_boundary=self._b_omega_plus.numel(), bsrc=self._bsrc, bdest=self._bdest,
+            jet_term=self._jet_term, jet_id=torch.as_tensor(self.geometry.links.jet_id), jet_shape=shapes,
+            jet_correct=int(self._jet_correct), link_slot=self._link_slot, cylinder=self._cyl, cylinder_c=self._cyl_c,
+            cylinder_uj=self._cyl_uj, bsrc=self._bsrc, bdest=self._bdest,
             b_omega_plus=self._b_omega_plus.reshape(-1), b_omega_minus=self._b_omega_minus.reshape(-1),
-            n_outlet=self._outlet_nodes.numel(), outlet_node=self._outlet_nodes, outlet_slot=torch.cat(self._outlet_slot),
-            n_solid=int(g.solid.sum()), solid_node=torch.as_tensor(np.flatnonzero(g.solid.reshape(-1))),
-            scratch=torch.empty(self._target.numel() + self._bsrc.numel(), dtype=self.dtype))
+            outlet_node=self._outlet_nodes, outlet_slot=torch.cat(self._outlet_slot), solid_node=self._solid_nodes)
         try:
             return native.NativeStepper(self, tables)
         except native.NativeUnavailable as exc:
@@ -328,12 +325,12 @@ class CylinderFlow:
         f, q = state.populations, state.jet_strength
         command = torch.as_tensor(command, dtype=self.dtype, device=self.device).reshape(-1).expand(f.shape[0])
         n_steps = int(n_steps)
-        # Preallocated records: keeping one small tensor per step alive between the freed
-        # population buffers fragments the heap (RSS grew by about a population array per
-        # 4 steps in long compiled calls).
         if self._native is not None and n_steps > 0:
             f, q, forces, strength = self._native.advance(f, q, command, n_steps, self._blend)
         else:
+            # Preallocated records: keeping one small tensor per step alive between the freed
+            # population buffers fragments the heap (RSS grew by about a population array per
+            # 4 steps in long compiled calls).
             forces = f.new_empty(f.shape[0], n_steps, 2)
             strength = f.new_empty(f.shape[0], n_steps)
             for k in range(n_steps):

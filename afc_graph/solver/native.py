@@ -31,6 +31,9 @@ FLAGS = ("-O3", "-std=c11", "-fPIC", "-shared", "-fno-math-errno")
 ARCH_FLAGS = ("-march=native",)
 _SUFFIX = {torch.float32: ("float", "_f32", ctypes.c_float), torch.float64: ("double", "_f64", ctypes.c_double)}
 _LOADED: dict = {}
+#: Table sizes of the kernel, each the length of one of its arrays.
+_COUNTS = {"n_links": "source1", "n_cylinder": "cylinder", "n_boundary": "b_omega_plus", "n_outlet": "outlet_node",
+           "n_solid": "solid_node"}
 #: Why the last :func:`load` returned ``None``.
 LAST_ERROR: str | None = None
 
@@ -127,8 +130,10 @@ def load(dtype=torch.float32, cache_dir=None):
 class NativeStepper:
     """The step of a :class:`~afc_graph.solver.CylinderFlow` on the native kernel (CPU, float32/float64).
 
-    Holds contiguous copies of the flow's index tables (the struct points into them) and one
-    scratch buffer per thread it splits a batch over; one ``advance`` at a time per stepper.
+    Holds contiguous copies of the flow's index tables (the struct points into them; ``tables``
+    maps the struct's array fields and ``nx``, ``ny``, ``jet_correct`` to values, the sizes follow
+    from the arrays) and one scratch buffer per thread it splits a batch over; one ``advance``
+    at a time per stepper.
     """
 
     def __init__(self, flow, tables: dict):
@@ -148,8 +153,12 @@ class NativeStepper:
             t = t.to(torch.int64) if not t.is_floating_point() else t.to(self.dtype)
             self._keep[name] = t
             setattr(struct, name, t.data_ptr())
+        for count, array in _COUNTS.items():
+            setattr(struct, count, self._keep[array].numel())
+        self._scratch_size = struct.n_links + 9 * struct.n_boundary  # link values, then the (9, Nb) block
+        self._keep["scratch"] = torch.empty(self._scratch_size, dtype=self.dtype)
+        struct.scratch = self._keep["scratch"].data_ptr()
         self._struct = struct
-        self._scratch_size = self._keep["scratch"].numel()
         self._workers: list = []  # per extra thread: (Tables copy, its scratch buffer)
         self._pool, self._pool_size = None, 0
 

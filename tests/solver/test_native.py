@@ -74,7 +74,8 @@ def test_native_kernel_is_cached_and_a_missing_compiler_falls_back_with_a_warnin
 
 
 def test_compile_argument_is_checked():
-    with pytest.raises(ValueError, match="CylinderFlow.compile: got 'fast', allowed: False, True, 'inductor', 'native'"):
+    allowed = "allowed: False, True, 'inductor', 'native'"
+    with pytest.raises(ValueError, match=f"CylinderFlow.compile: got 'fast', {allowed}"):
         CylinderFlow(SolverConfig(cells_per_diameter=6), compile="fast")
 
 

@@ -15,6 +15,17 @@ def _progress(stage: str, t: float, total: float) -> None:
         print(f"[{stage}] t* = {t:6.1f} / {total:.1f}", file=sys.stderr, flush=True)
 
 
+def parse_override(item: str) -> tuple[str, object]:
+    """``FIELD=VALUE`` of a ``--set`` flag, VALUE read as JSON where it parses (numbers, true/false), else a string."""
+    field, sep, value = item.partition("=")
+    if not sep or not field:
+        raise argparse.ArgumentTypeError(f"expected FIELD=VALUE (a SolverConfig field), got {item!r}")
+    try:
+        return field, json.loads(value)
+    except json.JSONDecodeError:
+        return field, value
+
+
 def _cmd_validate(args) -> int:
     from . import validation
     from .solver import bank as bank_mod
@@ -22,7 +33,8 @@ def _cmd_validate(args) -> int:
     result, bank = validation.validate(args.resolution, t_end=args.t_end, window=args.window, device=args.device,
                                        compile=args.compile, lattice_velocity=args.lattice_velocity,
                                        progress=None if args.quiet else _progress,
-                                       symmetric_time=args.symmetric_time)
+                                       symmetric_time=args.symmetric_time, jets=args.jets,
+                                       overrides=dict(args.set))
     if args.cache:
         path = bank_mod.save(bank, bank_mod.bank_path(bank.config, bank.settings, args.cache_dir))
         result["bank_path"] = str(path)
@@ -68,6 +80,11 @@ def add_solver_commands(sub) -> None:
                    f"{DEFAULT_LATTICE_VELOCITY})")
     v.add_argument("--symmetric-time", type=float, default=60.0,
                    help="t* of the symmetric run, drag averaged over its last 10%% (default 60)")
+    v.add_argument("--jets", type=float, default=None, metavar="Q",
+                   help="add the jet-response case: from bank phase 0, jets commanded to Q_1 = Q (U_b D units) at "
+                   "t = 0, statistics over t* in [11.86, 18.31] against the uncontrolled flow of the same window")
+    v.add_argument("--set", nargs="+", type=parse_override, default=[], metavar="FIELD=VALUE",
+                   help="further SolverConfig fields, e.g. bulk_viscosity_ratio=1 cylinder_interpolation=quadratic")
     v.add_argument("--json", help="also write the JSON object to this file")
     v.add_argument("--out", help="directory for validation.json and the C_D/C_L figure")
     v.add_argument("--reference", default=None, help="reference CSV (t, cd, cl) drawn in the figure")

@@ -27,15 +27,40 @@ def oscillation_amplitude(values: np.ndarray) -> float:
     return float(np.mean(dev[peaks])) if peaks.size else float("nan")
 
 
-def strouhal(t: np.ndarray, lift: np.ndarray) -> float:
-    """Shedding frequency ``f D / U_b`` from upward zero crossings of ``C_L - <C_L>`` (linear interpolation)."""
+def strouhal(t: np.ndarray, lift: np.ndarray, both: bool = False) -> float:
+    """Shedding frequency ``f D / U_b`` from the zero crossings of ``C_L - <C_L>`` (linear interpolation).
+
+    Upward crossings only by default; ``both=True`` counts downward ones too (half periods), which
+    needs only one and a half periods of signal instead of two.
+    """
     t, lift = np.asarray(t, dtype=float), np.asarray(lift, dtype=float)
     s = lift - lift.mean()
-    up = np.flatnonzero((s[:-1] < 0) & (s[1:] >= 0))
-    if up.size < 2:
+    up = (s[:-1] < 0) & (s[1:] >= 0)
+    at = np.flatnonzero(up | ((s[:-1] > 0) & (s[1:] <= 0)) if both else up)
+    if at.size < 2:
         return float("nan")
-    times = t[up] - s[up] * (t[up + 1] - t[up]) / (s[up + 1] - s[up])
-    return float((up.size - 1) / (times[-1] - times[0]))
+    times = t[at] - s[at] * (t[at + 1] - t[at]) / (s[at + 1] - s[at])
+    per_period = 2.0 if both else 1.0
+    return float((at.size - 1) / (per_period * (times[-1] - times[0])))
+
+
+def high_frequency_rms(t: np.ndarray, values: np.ndarray, cutoff: float) -> float:
+    """Root mean square of the part of ``values`` above frequency ``cutoff`` (1/t* units).
+
+    ``t`` must be evenly spaced. The mean is removed, a Hann window keeps the strong low frequencies
+    from leaking upwards, and the power above ``cutoff`` is summed (Parseval, corrected for the
+    window's mean square); e.g. ``cutoff = 3 St`` isolates what rings above the shedding harmonics
+    that matter, such as the acoustic modes of a weakly compressible solver.
+    """
+    t, v = np.asarray(t, dtype=float), np.asarray(values, dtype=float)
+    if v.size < 4:
+        return float("nan")
+    w = np.hanning(v.size)
+    spectrum = np.fft.rfft((v - v.mean()) * w)
+    freq = np.fft.rfftfreq(v.size, d=(t[-1] - t[0]) / (v.size - 1))
+    power = np.abs(spectrum) ** 2
+    power[1:(v.size + 1) // 2] *= 2.0  # one-sided: every bin but DC (and Nyquist for even sizes) counts twice
+    return float(np.sqrt(power[freq > cutoff].sum() / np.mean(w * w)) / v.size)
 
 
 def summarize(t: np.ndarray, drag: np.ndarray, lift: np.ndarray) -> dict:

@@ -10,15 +10,22 @@ from __future__ import annotations
 import time
 from dataclasses import replace
 
+import numpy as np
 import torch
 
+from .accuracy import misses
 from .solver import CylinderFlow, FlowState, SolverConfig
 from .solver.bank import BankSettings, StartBank, generate
 from .solver.lattice import momentum
+from .statistics import high_frequency_rms, oscillation_amplitude, strouhal
 
-REFERENCE = {"mean_cd": 3.205, "strouhal": 0.300, "cl_amplitude": 1.05, "symmetric_cd": 2.933}
-#: Relative tolerances of the accuracy bar (issue 2).
-BAR = {"mean_cd": 0.01, "strouhal": 0.01, "cl_amplitude": 0.03, "symmetric_cd": 0.01, "jet_flux_error": 0.01}
+#: Reference values: Rabault et al. 2019 (incompressible FEniCS, same geometry) for the mean drag, the
+#: Strouhal number and the symmetric drag; Schaefer & Turek's 2D-2 benchmark (bounds 0.99-1.01) for the
+#: maximum lift (the FEniCS run's lift amplitude, about 1.05, lies above those bounds by its mesh error).
+REFERENCE = {"mean_cd": 3.205, "strouhal": 0.300, "cl_max": 1.00, "symmetric_cd": 2.933}
+#: Bar on the drag's ringing: rms of C_D above three times the shedding frequency (the incompressible
+#: FEniCS reference series has 0.0016 by the same measure) and the Schaefer-Turek bounds on C_D,max.
+RINGING_BAR = {"cd_ringing_rms": 0.003, "cd_max": (3.22, 3.24)}
 
 
 def box_mass_flux(flow: CylinderFlow, state: FlowState, box) -> torch.Tensor:
@@ -94,19 +101,74 @@ def measure_jet_flux(flow: CylinderFlow, state: FlowState, q1: float, duration: 
             "box_flux_measured": boxed, "box_flux_error": abs(boxed / q1 - 1.0)}
 
 
+#: Converged values of the jet-response case at Q_1 = 0.05: our 80 cells/D run (U = 0.03, bulk viscosity
+#: ratio 10; ``afc-graph validate --resolution 80 --jets 0.05``, 2026-12-15,
+#: benchmarks/results/validation_n80_bulk10_2026-12-15.json).
+JET_REFERENCE = {"jet_mean_cd": 3.1054, "jet_mean_cl": -1.6859, "jet_strouhal": 0.3089}
+#: The jet-response case: jets switched on at bank phase 0, statistics over this window (t*).
+JET_CASE_END = 18.31
+JET_CASE_WINDOW = (11.86, 18.31)
+
+
+def jet_response(flow: CylinderFlow, bank: StartBank, q1: float, t_end: float = JET_CASE_END,
+                 window: tuple[float, float] = JET_CASE_WINDOW, progress=None) -> dict:
+    """The flow's response to constant jets: command ``Q_1 = q1`` (U_b D units) from bank phase 0.
+
+    Two flows start from phase 0 side by side, one with the jets commanded to ``q1`` at t = 0
+    (upper jet blowing for ``q1 > 0``, lower jet sucking; the applied strength follows the usual
+    smoothing) and one uncontrolled. Over ``window`` the result gives, for the controlled flow,
+    ``jet_mean_cd``, ``jet_mean_cl``, ``jet_cl_amplitude``, ``jet_strouhal`` (zero crossings both
+    ways: the window holds about two periods) and ``jet_delta_cd``, its ⟨C_D⟩ minus the uncontrolled
+    flow's over the same window.
+    """
+    lo, hi = window
+    if not 0.0 <= lo < hi <= t_end:
+        raise ValueError(f"jet_response: need 0 <= window start < window end <= t_end, got {window}, t_end={t_end}")
+    state = bank.initial_state(flow, [0, 0])
+    command = torch.tensor([q1, 0.0], dtype=flow.dtype, device=flow.device)
+    dt = flow.config.dt
+    total = flow.config.steps_for(t_end)
+    per_chunk = flow.config.steps_for(1.0)
+    drag, lift, done = [], [], 0
+    while done < total:
+        n = min(per_chunk, total - done)
+        state, rec = flow.advance(state, command, n)
+        drag.append(rec.drag.double().cpu())
+        lift.append(rec.lift.double().cpu())
+        done += n
+        if progress:
+            progress("jets", done * dt, total * dt)
+    t = torch.arange(1, total + 1, dtype=torch.float64) * dt
+    keep = (t >= lo - 1e-9) & (t <= hi + 1e-9)
+    cd, cl, t = torch.cat(drag, 1)[:, keep].numpy(), torch.cat(lift, 1)[:, keep].numpy(), t[keep].numpy()
+    return {
+        "jet_command": q1,
+        "jet_window": [lo, hi],
+        "jet_mean_cd": float(cd[0].mean()),
+        "jet_mean_cl": float(cl[0].mean()),
+        "jet_cl_amplitude": oscillation_amplitude(cl[0]),
+        "jet_strouhal": strouhal(t, cl[0], both=True),
+        "jet_delta_cd": float(cd[0].mean() - cd[1].mean()),
+        "jet_uncontrolled_mean_cd": float(cd[1].mean()),
+    }
+
+
 def validate(resolution: int, t_end: float = 70.0, window: float = 20.0, device="cpu", compile: bool = False,
              lattice_velocity: float | None = None, progress=None,
-             symmetric_time: float = 60.0) -> tuple[dict, StartBank]:
+             symmetric_time: float = 60.0, jets: float | None = None,
+             overrides: dict | None = None) -> tuple[dict, StartBank]:
     """Run the validation cases at ``resolution`` cells per diameter.
 
     ``t_end`` is the simulated time of the uncontrolled run, of which the last
     ``window`` t* give the statistics. The symmetric case runs ``symmetric_time`` t*
     (default 60, longer than the RL banks' 40: its start-up sound has died out by
     50 t*) and averages the last 10%. Returns the result dict and the start bank
-    made on the way (so callers can cache it).
+    made on the way (so callers can cache it). ``jets``, when given, adds the jet-response case
+    (:func:`jet_response`) at command ``Q_1 = jets``; ``overrides`` are further
+    :class:`SolverConfig` fields.
     """
     kw = {} if lattice_velocity is None else {"lattice_velocity": lattice_velocity}
-    config = SolverConfig(cells_per_diameter=resolution, **kw)
+    config = SolverConfig(**{"cells_per_diameter": resolution, **kw, **(overrides or {})})
     if not t_end > window > 0:
         raise ValueError(f"validate: need t_end > window > 0, got t_end={t_end}, window={window}")
     wall0, cpu0 = time.perf_counter(), time.process_time()
@@ -115,6 +177,8 @@ def validate(resolution: int, t_end: float = 70.0, window: float = 20.0, device=
     flow = CylinderFlow(config, device=device, compile=compile)
     q_max = 0.067 * flow.geometry.q_ref
     jet = measure_jet_flux(flow, bank.initial_state(flow, [0]), q_max)
+    if jets is not None:
+        jet.update(jet_response(flow, bank, jets, progress=progress))
     result = {
         "cells_per_diameter": resolution,
         "lattice_velocity": config.lattice_velocity,
@@ -123,13 +187,35 @@ def validate(resolution: int, t_end: float = 70.0, window: float = 20.0, device=
         "window": window,
         **{k: bank.uncontrolled[k] for k in ("mean_cd", "cd_max", "cd_amplitude", "cl_max", "cl_amplitude",
                                              "mean_cl", "strouhal")},
+        "cd_ringing_rms": ringing_rms(bank),
         "symmetric_cd": bank.symmetric_cd,
         **jet,
         "wall_s": time.perf_counter() - wall0,
         "cpu_s": time.process_time() - cpu0,
         "device": str(flow.device),
     }
-    result["relative_error"] = {k: result[k] / v - 1.0 for k, v in REFERENCE.items()}
-    result["meets_bar"] = all(abs(result["relative_error"][k]) <= BAR[k] for k in REFERENCE) and \
-        result["jet_flux_error"] <= BAR["jet_flux_error"]
+    if overrides:
+        result["set"] = dict(overrides)
+    result["relative_error"] = relative_errors(result)
+    result["misses_bar"] = misses(result["relative_error"])
+    result["meets_bar"] = not result["misses_bar"] and jets is not None
+    lo, hi = RINGING_BAR["cd_max"]
+    result["meets_ringing_bar"] = (result["cd_ringing_rms"] <= RINGING_BAR["cd_ringing_rms"]
+                                   and lo <= result["cd_max"] <= hi)
     return result, bank
+
+
+def relative_errors(result: dict) -> dict:
+    """Signed relative errors of a :func:`validate` result against :data:`REFERENCE` and, where the jet case
+    ran, :data:`JET_REFERENCE`; the jet-flux error as it is (already relative to the command)."""
+    out = {k: result[k] / v - 1.0 for k, v in REFERENCE.items()}
+    out.update({k: result[k] / v - 1.0 for k, v in JET_REFERENCE.items() if k in result})
+    out["jet_flux_error"] = result["jet_flux_error"]
+    return out
+
+
+def ringing_rms(bank: StartBank) -> float:
+    """Rms of the bank's uncontrolled C_D above three times its shedding frequency (see :data:`RINGING_BAR`)."""
+    cd = bank.series[0].double().numpy()
+    t = (np.arange(cd.size) + 1) * bank.config.dt
+    return high_frequency_rms(t, cd, 3.0 * bank.uncontrolled["strouhal"])

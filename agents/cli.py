@@ -19,7 +19,8 @@ def _cmd_train(args) -> int:
     cfg = PPOConfig(scenario=args.scenario, policy=args.policy, iterations=args.iterations, num_envs=args.envs,
                     seed=args.seed, t_end=args.t_end, cells_per_diameter=args.resolution, device=args.device,
                     compile=args.compile, actor_lr=args.actor_lr)
-    trainer = Trainer(cfg, args.out, resume=args.resume, progress=not args.quiet, cache_dir=args.cache_dir)
+    trainer = Trainer(cfg, args.out, resume=args.resume, progress=not args.quiet, cache_dir=args.cache_dir,
+                      overwrite=args.overwrite)
     history = trainer.run()
     last = history[-1] if history else {}
     print(json.dumps({"out": args.out, "iterations": trainer.iteration,
@@ -116,7 +117,10 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--resolution", type=int, default=None, help="cells per diameter override")
     t.add_argument("--actor-lr", type=float, default=2e-4, help="initial actor learning rate (default 2e-4)")
     t.add_argument("--out", required=True, help="run directory")
-    t.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.pt")
+    t.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.pt (a fresh start if OUT "
+                   "holds no run yet)")
+    t.add_argument("--overwrite", action="store_true", help="replace the run in OUT (without it, an existing run "
+                   "is never overwritten)")
     t.add_argument("--evaluate", action="store_true", help="evaluate the final policy and write the report")
     t.add_argument("--eval-t-end", type=float, default=100.0, help="evaluation length with --evaluate (t*)")
     common_flags(t)

@@ -83,14 +83,14 @@ def statistics_table(res, symmetric_cd: float) -> dict:
 def markdown(table: dict, title: str) -> str:
     lines = [f"# {title}", ""]
     for window, row in table.items():
-        c, u = row["controlled"], row["uncontrolled"]
+        c, u, sym = row["controlled"], row["uncontrolled"], row["symmetric"]
         lines += [f"## t* in [{window[1:].replace('-', ', ')}]", "",
                   "| case | <C_D> | C_D amp. | <C_L> | C_L amp. | <C_F> | <Q/Q_ref> |", "|---|---|---|---|---|---|---|",
-                  f"| uncontrolled | {u['mean_cd']:.4f} | {u['amp_cd']:.4f} | {u['mean_cl']:+.4f} | {u['amp_cl']:.4f} | "
-                  f"{u['mean_cf']:.4f} | {u['mean_q']:+.4f} |",
+                  f"| uncontrolled | {u['mean_cd']:.4f} | {u['amp_cd']:.4f} | {u['mean_cl']:+.4f} | "
+                  f"{u['amp_cl']:.4f} | {u['mean_cf']:.4f} | {u['mean_q']:+.4f} |",
                   f"| controlled | {c['mean_cd']:.4f} | {c['amp_cd']:.4f} | {c['mean_cl']:+.4f} | {c['amp_cl']:.4f} | "
                   f"{c['mean_cf']:.4f} | {c['mean_q']:+.4f} |",
-                  f"| symmetric | {row['symmetric']['mean_cd']:.4f} | 0 | 0 | 0 | {row['symmetric']['mean_cf']:.4f} | 0 |",
+                  f"| symmetric | {sym['mean_cd']:.4f} | 0 | 0 | 0 | {sym['mean_cf']:.4f} | 0 |",
                   "", f"r_D = {row['r_D']:+.3f}, r_F = {row['r_F']:+.3f}, drag reduction "
                   f"{row['drag_reduction_percent']:.2f}% of the uncontrolled mean", ""]
     return "\n".join(lines)

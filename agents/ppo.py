@@ -16,6 +16,7 @@ import csv
 import dataclasses
 import json
 import os
+import shutil
 import tempfile
 import time
 from dataclasses import dataclass, field
@@ -110,17 +111,20 @@ def actor_lr(cfg: PPOConfig, iteration: int) -> float:
 class Trainer:
     """State of one training run in ``out_dir``; ``run()`` trains to ``config.iterations``."""
 
-    def __init__(self, cfg: PPOConfig, out_dir, resume: bool = False, progress: bool = True, cache_dir=None):
+    def __init__(self, cfg: PPOConfig, out_dir, resume: bool = False, progress: bool = True, cache_dir=None,
+                 overwrite: bool = False):
         self.cfg, self.out = cfg, Path(out_dir)
-        self.out.mkdir(parents=True, exist_ok=True)
         self.ckpt_path = self.out / "checkpoint.pt"
+        _check_run_directory(self.out, resume, overwrite)
+        self.out.mkdir(parents=True, exist_ok=True)
         if resume and self.ckpt_path.exists():
             ckpt = load_checkpoint(self.ckpt_path)
             saved = PPOConfig(**ckpt["ppo_config"])
-            # Only the iteration budget may change on resume.
-            if dataclasses.replace(saved, iterations=cfg.iterations) != cfg:
-                raise ValueError(f"--resume: {self.ckpt_path} was made with another configuration "
-                                 f"({json.dumps(ckpt['ppo_config'])}); use the same flags or a new --out")
+            differing = _differing_fields(saved, cfg)
+            if differing:
+                listed = ", ".join(f"{k}: {a!r} in the checkpoint, {b!r} now" for k, (a, b) in differing.items())
+                raise ValueError(f"--resume: {self.ckpt_path} was made with another configuration ({listed}); "
+                                 "use the same flags or a new --out")
             self.scenario = scenario_from_dict(ckpt["scenario"], source=str(self.ckpt_path))
         else:
             ckpt = None
@@ -256,7 +260,9 @@ class Trainer:
         cfg = self.cfg
         bar = tqdm(total=cfg.iterations, initial=self.iteration, disable=not self.progress, unit="it",
                    dynamic_ncols=True)
-        writer = _tensorboard(self.out, purge_step=self.iteration)
+        # Steps are logged at iterations 1, 2, ...: a resumed run drops whatever a killed run logged after
+        # its last checkpoint (steps above self.iteration) and keeps the rest.
+        writer = _tensorboard(self.out, purge_step=self.iteration + 1 if self.iteration else None)
         while self.iteration < cfg.iterations:
             start = time.perf_counter()
             data = self.rollout()
@@ -340,8 +346,8 @@ def load_checkpoint(path) -> dict:
     except Exception as exc:
         raise ValueError(f"checkpoint {path} is unreadable ({type(exc).__name__}: {exc})") from exc
     if not isinstance(ckpt, dict) or ckpt.get("format_version") != CHECKPOINT_FORMAT:
-        raise ValueError(f"checkpoint {path}: format version {ckpt.get('format_version') if isinstance(ckpt, dict) else None}"
-                         f", this afc-graph reads {CHECKPOINT_FORMAT}")
+        found = ckpt.get("format_version") if isinstance(ckpt, dict) else None
+        raise ValueError(f"checkpoint {path}: format version {found}, this afc-graph reads {CHECKPOINT_FORMAT}")
     return ckpt
 
 
@@ -365,9 +371,41 @@ def _write_csv(path: Path, rows: list[dict]) -> None:
     os.replace(tmp, path)
 
 
+#: Files of a training run in its directory; ``--overwrite`` removes them before a fresh start.
+RUN_FILES = ("checkpoint.pt", "progress.csv", "config.json")
+#: Settings a resumed run may change: the iteration budget, and the solver backend and device, which
+#: change the results only at round-off level.
+RESUMABLE_CHANGES = ("iterations", "compile", "device")
+
+
+def _check_run_directory(out: Path, resume: bool, overwrite: bool) -> None:
+    """Refuse to start over an existing run unless asked to, and to resume a run whose checkpoint is gone."""
+    if resume and overwrite:
+        raise ValueError("--resume and --overwrite exclude each other")
+    existing = [name for name in RUN_FILES if (out / name).exists()]
+    if resume:
+        if existing and "checkpoint.pt" not in existing:
+            raise ValueError(f"--resume: {out} holds {', '.join(existing)} but no checkpoint.pt to continue from; "
+                             "restore the checkpoint, or start over with --overwrite")
+        return
+    if existing and not overwrite:
+        raise ValueError(f"{out} already holds a training run ({', '.join(existing)}); pass --resume to continue "
+                         "it or --overwrite to replace it")
+    if overwrite:
+        for name in existing:
+            (out / name).unlink()
+        shutil.rmtree(out / "tb", ignore_errors=True)
+
+
+def _differing_fields(saved: PPOConfig, given: PPOConfig) -> dict:
+    """``{field: (saved, given)}`` for the fields a resumed run may not change."""
+    return {f.name: (getattr(saved, f.name), getattr(given, f.name)) for f in dataclasses.fields(PPOConfig)
+            if f.name not in RESUMABLE_CHANGES and getattr(saved, f.name) != getattr(given, f.name)}
+
+
 def _tensorboard(out: Path, purge_step: int):
     try:
         from torch.utils.tensorboard import SummaryWriter
     except Exception:  # tensorboard is an optional extra
         return None
-    return SummaryWriter(str(out / "tb"), purge_step=purge_step or None)
+    return SummaryWriter(str(out / "tb"), purge_step=purge_step)

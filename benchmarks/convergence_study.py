@@ -27,6 +27,7 @@ import time
 import numpy as np
 import torch
 
+from afc_graph.cli import parse_override
 from afc_graph.solver import CylinderFlow, FlowState, SolverConfig
 from afc_graph.solver.lattice import equilibrium, moments
 from afc_graph.statistics import summarize
@@ -62,17 +63,6 @@ def _rescaled(state: FlowState, factor: float) -> FlowState:
     return dataclasses.replace(state, populations=f.contiguous())
 
 
-def _override(item: str):
-    """``FIELD=VALUE`` with VALUE read as JSON where it parses (numbers, true/false), else as a string."""
-    field, sep, value = item.partition("=")
-    if not sep:
-        raise SystemExit(f"--set: expected FIELD=VALUE, got {item!r}")
-    try:
-        return field, json.loads(value)
-    except json.JSONDecodeError:
-        return field, value
-
-
 def main(argv=None) -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--case", choices=["shedding", "symmetric"], required=True)
@@ -86,10 +76,10 @@ def main(argv=None) -> None:
     p.add_argument("--relax", type=float, default=10.0, help="Mach scan: t* after rescaling")
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--compile", action=argparse.BooleanOptionalAction, default=True)
-    p.add_argument("--set", nargs="+", default=[], metavar="FIELD=VALUE",
+    p.add_argument("--set", nargs="+", type=parse_override, default=[], metavar="FIELD=VALUE",
                    help="SolverConfig overrides for every run, e.g. trt_max_tau_minus=10 lattice_velocity=0.04")
     args = p.parse_args(argv)
-    overrides = dict(_override(item) for item in args.set)
+    overrides = dict(args.set)
     torch.set_num_threads(args.threads)
     symmetric = args.case == "symmetric"
     for n in args.resolution:

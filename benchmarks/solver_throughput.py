@@ -46,8 +46,9 @@ def _sync(device):
 
 
 def measure(resolution: int, batch: int, mode: str, steps: int, repeats: int, device="cpu",
-            lattice_velocity: float = 0.05) -> dict:
-    cfg = SolverConfig(cells_per_diameter=resolution, lattice_velocity=lattice_velocity)
+            lattice_velocity: float = 0.05, overrides: dict | None = None) -> dict:
+    """Median wall and CPU time of ``repeats`` calls of ``steps`` steps; ``overrides``: further SolverConfig fields."""
+    cfg = SolverConfig(**{"cells_per_diameter": resolution, "lattice_velocity": lattice_velocity, **(overrides or {})})
     flow = CylinderFlow(cfg, device=device, compile={"eager": False}.get(mode, mode))
     state = flow.initial_state(batch)
     command = torch.zeros(batch, device=flow.device)

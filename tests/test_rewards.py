@@ -22,8 +22,9 @@ def test_closed_form_ema_equals_step_by_step():
 
 def test_relative_drag_is_0_uncontrolled_and_1_at_the_floor():
     r = DragLiftReward("relative_drag", 0.2, 0.01, 0.01, 3.2, 2.9, batch=1, dtype=torch.float64)
-    assert float(r.update(torch.full((1, 500), 3.2, dtype=torch.float64), torch.zeros(1, 500, dtype=torch.float64))) == pytest.approx(0)
-    assert float(r.update(torch.full((1, 500), 2.9, dtype=torch.float64), torch.zeros(1, 500, dtype=torch.float64))) == pytest.approx(1)
+    zero_lift = torch.zeros(1, 500, dtype=torch.float64)
+    assert float(r.update(torch.full((1, 500), 3.2, dtype=torch.float64), zero_lift)) == pytest.approx(0)
+    assert float(r.update(torch.full((1, 500), 2.9, dtype=torch.float64), zero_lift)) == pytest.approx(1)
     value = r.update(torch.full((1, 500), 2.9, dtype=torch.float64), torch.full((1, 500), -0.5, dtype=torch.float64))
     assert float(value) == pytest.approx(1 - 0.2 * 0.5)
 

@@ -9,12 +9,11 @@ Example::
     >>> import afc_graph
     >>> env = afc_graph.parallel_env("cylinder11", t_end=1.0)   # doctest: +SKIP
     >>> obs, infos = env.reset(seed=0)                           # doctest: +SKIP
-    >>> obs, rewards, terms, truncs, infos = env.step({a: env.action_space(a).sample() for a in env.agents})  # doctest: +SKIP
+    >>> actions = {a: env.action_space(a).sample() for a in env.agents}  # doctest: +SKIP
+    >>> obs, rewards, terms, truncs, infos = env.step(actions)  # doctest: +SKIP
 """
 
 from __future__ import annotations
-
-import functools
 
 import numpy as np
 import torch
@@ -57,11 +56,9 @@ class CylinderParallelEnv(ParallelEnv):
         self.state_space = spaces.Box(np.tile(-bounds, (n, 1)), np.tile(bounds, (n, 1)), dtype=np.float32)
         self._last_obs = np.zeros((n, f), dtype=np.float32)
 
-    @functools.lru_cache(maxsize=None)
     def observation_space(self, agent):
         return self._obs_space
 
-    @functools.lru_cache(maxsize=None)
     def action_space(self, agent):
         return self._act_space
 
@@ -82,7 +79,13 @@ class CylinderParallelEnv(ParallelEnv):
         if missing:
             raise ValueError(f"CylinderParallelEnv.step: no action for {missing[:3]}{'...' if len(missing) > 3 else ''}"
                              "; every probe agent acts each step")
-        contributions = np.array([np.asarray(actions[a], dtype=np.float32).reshape(-1)[0] for a in self.agents])
+        contributions = np.empty(len(self.agents), dtype=np.float32)
+        for i, agent in enumerate(self.agents):
+            value = np.asarray(actions[agent], dtype=np.float32)
+            if value.size != 1:
+                raise ValueError(f"CylinderParallelEnv.step: the action of {agent} has shape {value.shape}; allowed: "
+                                 f"one number, shape (1,) or () (action space {self.action_space(agent)})")
+            contributions[i] = value.reshape(())
         obs_t, reward, terminated, truncated, info = self.core.step(torch.as_tensor(contributions)[None])
         obs = self._split(obs_t)
         r = float(reward[0])

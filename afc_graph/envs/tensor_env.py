@@ -16,12 +16,13 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from ..accuracy import warn_if_inaccurate
+from ..graphs import ProbeGraph
 from ..layouts import ProbeLayout
 from ..rewards import DragLiftReward
 from ..scenario import Scenario, load_scenario
 from ..solver import CylinderFlow
 from ..solver.bank import BankSettings, load_or_generate
-from ..graphs import ProbeGraph
 
 
 class CylinderEnv:
@@ -50,6 +51,7 @@ class CylinderEnv:
             raise ValueError(f"CylinderEnv.num_envs: got {num_envs!r}; allowed: an integer >= 1")
         sc = self.scenario
         config = sc.solver_config()
+        warn_if_inaccurate(config)
         self.num_envs = num_envs
         self.cache_dir = cache_dir
         self.flow = CylinderFlow(config, device=device, dtype=dtype, compile=compile)
@@ -139,8 +141,15 @@ class CylinderEnv:
         return self.observe(), reward, terminated, truncated, info
 
     def jet_command(self, actions) -> torch.Tensor:
-        """Jet mass flux Q_1 ``(B,)`` for actions in [-1, 1]: ``(B,)``, ``(B, 1)``, ``(B, N)`` or ``(B, N, 1)``."""
+        """Jet mass flux Q_1 ``(B,)`` for actions in [-1, 1]: ``(B,)``, ``(B, 1)``, ``(B, N)`` or ``(B, N, 1)``.
+
+        Each action is clipped to [-1, 1] first, so that per-probe contributions are bounded one by one
+        before they are averaged (one agent at +21 cannot outvote ten at -1).
+        """
         a = torch.as_tensor(actions, dtype=self.dtype, device=self.device)
+        if not bool(torch.isfinite(a).all()):
+            raise ValueError("CylinderEnv.step: actions contain non-finite values")
+        a = a.clamp(-1.0, 1.0)
         if a.dim() == 3 and a.shape[-1] == 1:
             a = a[..., 0]
         if a.dim() == 2 and a.shape[1] == self.num_nodes and self.num_nodes > 1:
@@ -151,9 +160,7 @@ class CylinderEnv:
             raise ValueError(f"CylinderEnv.step: actions of shape {tuple(a.shape)}; allowed: ({self.num_envs},), "
                              f"({self.num_envs}, 1), ({self.num_envs}, {self.num_nodes}) or "
                              f"({self.num_envs}, {self.num_nodes}, 1)")
-        if not bool(torch.isfinite(a).all()):
-            raise ValueError("CylinderEnv.step: actions contain non-finite values")
-        return a.clamp(-1.0, 1.0) * self.max_strength
+        return a * self.max_strength
 
     def observe(self) -> torch.Tensor:
         """Node features ``(B, N, F)`` in the order of ``observation.features``."""

@@ -6,8 +6,8 @@ crossing of ``C_L - <C_L>``. It also stores the uncontrolled statistics and the
 symmetric-case drag at the same resolution, which rewards normalise with.
 
 Files are written atomically (temporary file + ``os.replace``), carry
-``FORMAT_VERSION``, the solver configuration and a SHA-256 of the states, and
-load with ``torch.load(..., weights_only=True)``.
+``FORMAT_VERSION``, the solver configuration and a SHA-256 over all of their content
+(states, statistics, series, settings), and load with ``torch.load(..., weights_only=True)``.
 
 Example::
 
@@ -23,7 +23,6 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
-import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
@@ -34,12 +33,12 @@ import torch
 from .. import __version__
 from ..statistics import summarize
 from .atomic import atomic_torch_save
+from .cache import CACHE_ENV, default_cache_dir  # noqa: F401  (CACHE_ENV: part of this module's API)
 from .config import SolverConfig
 from .flow import CylinderFlow, FlowState
 from .geometry import build_geometry
 
-FORMAT_VERSION = 2  # 2: states hold post-collision populations
-CACHE_ENV = "AFC_GRAPH_CACHE"
+FORMAT_VERSION = 3  # 2: states hold post-collision populations; 3: the checksum covers every field
 
 
 class BankError(ValueError):
@@ -236,16 +235,6 @@ def symmetric_drag(config: SolverConfig, duration: float, device="cpu", progress
 
 
 # ---------------------------------------------------------------------- storage
-def default_cache_dir() -> Path:
-    """``$AFC_GRAPH_CACHE`` if set, else the user's cache directory for afc-graph."""
-    env = os.environ.get(CACHE_ENV)
-    if env:
-        return Path(env)
-    import platformdirs
-
-    return Path(platformdirs.user_cache_dir("afc-graph"))
-
-
 def cache_key(config: SolverConfig, settings: BankSettings) -> str:
     blob = json.dumps({"format": FORMAT_VERSION, "config": config.to_dict(),
                        "settings": dataclasses.asdict(settings)}, sort_keys=True)
@@ -258,8 +247,20 @@ def bank_path(config: SolverConfig, settings: BankSettings | None = None, cache_
     return root / f"bank-n{config.cells_per_diameter}-{cache_key(config, settings)}.pt"
 
 
-def _checksum(states: torch.Tensor) -> str:
-    return hashlib.sha256(states.contiguous().numpy().tobytes()).hexdigest()
+#: The fields of a bank file its checksum covers: everything but the checksum itself.
+_TENSORS = ("states", "jet_strength", "phases", "series")
+_SCALARS = ("format_version", "package_version", "config", "settings", "uncontrolled", "symmetric_cd", "backend")
+
+
+def _checksum(payload: dict) -> str:
+    """SHA-256 over every field of a bank file: the tensors' dtypes, shapes and bytes, then the rest as JSON."""
+    h = hashlib.sha256()
+    for name in _TENSORS:
+        t = payload[name].contiguous()
+        h.update(f"{name}:{t.dtype}:{tuple(t.shape)}:".encode())
+        h.update(t.numpy().tobytes())
+    h.update(json.dumps({k: payload[k] for k in _SCALARS}, sort_keys=True, allow_nan=True).encode())
+    return h.hexdigest()
 
 
 def save(bank: StartBank, path) -> Path:
@@ -275,9 +276,9 @@ def save(bank: StartBank, path) -> Path:
         "uncontrolled": dict(bank.uncontrolled),
         "symmetric_cd": float(bank.symmetric_cd),
         "series": bank.series,
-        "checksum": _checksum(bank.states),
         "backend": bank.backend,
     }
+    payload["checksum"] = _checksum(payload)
     return atomic_torch_save(payload, path)
 
 
@@ -300,7 +301,7 @@ def load(path, config: SolverConfig | None = None) -> StartBank:
         file_config = SolverConfig.from_dict(data["config"])
         settings = BankSettings(**data["settings"])
         states = data["states"]
-        ok = _checksum(states) == data["checksum"]
+        ok = _checksum(data) == data["checksum"]
     except Exception as exc:
         raise BankError(f"bank file {path} is malformed ({type(exc).__name__}: {exc}); delete it to regenerate") \
             from exc

@@ -11,6 +11,11 @@ from dataclasses import dataclass
 #: U = 0.05, +0.92% at 40 cells/D and U = 0.04, +0.78% at 40 cells/D and U = 0.03).
 DEFAULT_CELLS_PER_DIAMETER = 40
 DEFAULT_LATTICE_VELOCITY = 0.03
+#: Bulk viscosity relative to the shear viscosity. TRT alone has 1, and sound then rings in the channel
+#: (a transverse standing wave at c_s / H: rms 0.0064 of C_D above three shedding frequencies at 40
+#: cells/D); 10 damps it to 0.0008 and moves <C_D>, St and the symmetric drag by less than 0.05%
+#: (docs/validation.md, "Sound").
+DEFAULT_BULK_VISCOSITY_RATIO = 10.0
 #: Interpolated bounce-back schemes for the cylinder.
 INTERPOLATIONS = ("linear", "quadratic")
 
@@ -60,6 +65,11 @@ class SolverConfig:
         trt_max_tau_minus: upper bound on the odd-moment relaxation time; where
             ``trt_magic`` would exceed it (tau close to 1/2), Lambda is lowered to
             meet it (default 2: at 10 cells/D, Lambda = 3/16 went unstable at the inlet).
+        bulk_viscosity_ratio: bulk viscosity relative to the shear viscosity, set by relaxing the
+            energy moment at its own rate (TRT alone has ratio 1). It acts only where the flow is
+            compressed, so it damps sound (the acoustic modes of the channel that make the forces
+            ring) and leaves the nearly incompressible flow alone (default
+            ``DEFAULT_BULK_VISCOSITY_RATIO``; 1 reproduces plain TRT to the bit).
         cylinder_interpolation: interpolated bounce-back on the cylinder, ``"linear"`` or
             ``"quadratic"`` (Bouzidi, Firdaouss & Lallemand 2001; default ``"linear"``).
         cylinder: False gives an empty channel (Poiseuille verification; no jets).
@@ -84,6 +94,7 @@ class SolverConfig:
     sponge_viscosity_factor: float = 8.0
     trt_magic: float = 3.0 / 16.0
     trt_max_tau_minus: float = 2.0
+    bulk_viscosity_ratio: float = DEFAULT_BULK_VISCOSITY_RATIO
     cylinder_interpolation: str = "linear"
     perturbation: float = 0.1
 
@@ -91,7 +102,8 @@ class SolverConfig:
         n = self.cells_per_diameter
         _check(isinstance(n, int) and not isinstance(n, bool) and 4 <= n <= 400,
                "cells_per_diameter", "an integer in [4, 400]", n)
-        _check(_real(self.reynolds) and 1.0 <= self.reynolds <= 1000.0, "reynolds", "a number in [1, 1000]", self.reynolds)
+        _check(_real(self.reynolds) and 1.0 <= self.reynolds <= 1000.0, "reynolds", "a number in [1, 1000]",
+               self.reynolds)
         _check(_real(self.lattice_velocity) and 0.0 < self.lattice_velocity <= 0.15,
                "lattice_velocity", "a number in (0, 0.15] (Mach number below 0.26)", self.lattice_velocity)
         _check(_real(self.length) and self.length >= self.cylinder_x + 4.0 + self.sponge_length,
@@ -108,12 +120,15 @@ class SolverConfig:
                "jet_width_deg", "a number in [1, 60]", self.jet_width_deg)
         _check(_real(self.jet_time_constant) and self.jet_time_constant >= 0.0,
                "jet_time_constant", "a number >= 0 (0: no smoothing)", self.jet_time_constant)
-        _check(_real(self.sponge_length) and self.sponge_length >= 0.0, "sponge_length", "a number >= 0", self.sponge_length)
+        _check(_real(self.sponge_length) and self.sponge_length >= 0.0, "sponge_length", "a number >= 0",
+               self.sponge_length)
         _check(_real(self.sponge_viscosity_factor) and self.sponge_viscosity_factor >= 1.0,
                "sponge_viscosity_factor", "a number >= 1", self.sponge_viscosity_factor)
         _check(_real(self.trt_magic) and 0.0 < self.trt_magic <= 1.0, "trt_magic", "a number in (0, 1]", self.trt_magic)
         _check(_real(self.trt_max_tau_minus) and self.trt_max_tau_minus > 0.5, "trt_max_tau_minus", "a number > 0.5",
                self.trt_max_tau_minus)
+        _check(_real(self.bulk_viscosity_ratio) and 0.1 <= self.bulk_viscosity_ratio <= 1000.0,
+               "bulk_viscosity_ratio", "a number in [0.1, 1000]", self.bulk_viscosity_ratio)
         _check(self.cylinder_interpolation in INTERPOLATIONS, "cylinder_interpolation",
                " or ".join(repr(k) for k in INTERPOLATIONS), self.cylinder_interpolation)
         _check(_real(self.perturbation) and 0.0 <= self.perturbation <= 0.5, "perturbation", "a number in [0, 0.5]",

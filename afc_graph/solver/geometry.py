@@ -127,7 +127,10 @@ def build_geometry(config: SolverConfig) -> Geometry:
 
     xs = config.length - config.sponge_length
     xphys = (np.arange(nx) + 0.5) / n
-    sponge = np.clip((xphys - xs) / max(config.sponge_length, 1e-12), 0.0, 1.0) ** 2 if config.sponge_length else np.zeros(nx)
+    if config.sponge_length:
+        sponge = np.clip((xphys - xs) / config.sponge_length, 0.0, 1.0) ** 2
+    else:
+        sponge = np.zeros(nx)
 
     geo = Geometry(config, nx, ny, n, (xc, yc), radius, height, solid, None, 0.0, sponge)  # type: ignore[arg-type]
     q_ref = _reference_flux(geo)
@@ -165,7 +168,7 @@ def _circle_fraction(px, py, cx, cy, xc, yc, r):
 
 
 def _build_links(geo: Geometry, jet_width_deg: float) -> Links:
-    cfg, n, nx, ny = geo.config, geo.n, geo.nx, geo.ny
+    cfg, nx, ny = geo.config, geo.nx, geo.ny
     xc, yc = geo.cylinder_centre
     r = geo.radius
     half_width = math.radians(jet_width_deg) / 2

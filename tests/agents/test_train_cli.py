@@ -94,3 +94,31 @@ def test_invariance_cli_writes_table_and_figure(tmp_path):
     bad = _cli("invariance", "--checkpoint", str(tmp_path / "run" / "checkpoint.pt"), "--transform", "shear",
                "--out", str(tmp_path / "inv2"), timeout=600)
     assert bad.returncode == 2 and "allowed: permute, reflect, rotate, layout=SCENARIO" in bad.stderr
+
+
+def test_an_existing_run_is_never_overwritten_without_being_asked(tmp_path):
+    Trainer(PPOConfig(iterations=2, **TINY), tmp_path, progress=False).run()
+    before = (tmp_path / "progress.csv").read_text()
+    with pytest.raises(ValueError, match="already holds a training run .*--resume .*--overwrite"):
+        Trainer(PPOConfig(iterations=1, **TINY), tmp_path, progress=False)
+    assert (tmp_path / "progress.csv").read_text() == before and load_checkpoint(tmp_path / "checkpoint.pt")[
+        "iteration"] == 2
+    Trainer(PPOConfig(iterations=1, **TINY), tmp_path, progress=False, overwrite=True).run()
+    assert len((tmp_path / "progress.csv").read_text().splitlines()) == 2  # header + the new run's iteration
+    (tmp_path / "checkpoint.pt").unlink()
+    with pytest.raises(ValueError, match="no checkpoint.pt to continue from"):
+        Trainer(PPOConfig(iterations=2, **TINY), tmp_path, resume=True, progress=False)
+    fresh = Trainer(PPOConfig(iterations=1, **TINY), tmp_path / "new", resume=True, progress=False)
+    assert fresh.iteration == 0  # --resume on an empty directory starts the run
+
+
+def test_resume_names_the_differing_fields_and_accepts_another_backend(tmp_path, monkeypatch):
+    Trainer(PPOConfig(iterations=1, **TINY), tmp_path, progress=False).run()
+    with pytest.raises(ValueError, match=r"seed: 0 in the checkpoint, 5 now\)"):
+        Trainer(PPOConfig(iterations=2, seed=5, **TINY), tmp_path, resume=True, progress=False)
+    purged = []
+    monkeypatch.setattr("agents.ppo._tensorboard", lambda out, purge_step: purged.append(purge_step))
+    resumed = Trainer(PPOConfig(iterations=2, compile=True, **TINY), tmp_path, resume=True, progress=False)
+    assert resumed.iteration == 1
+    resumed.run()
+    assert purged == [2]  # the step of iteration 1 is kept; anything logged after the checkpoint is dropped

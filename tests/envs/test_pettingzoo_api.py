@@ -57,3 +57,13 @@ def test_registered_in_pettingzoo_and_graph_and_render():
     assert tuple(data.x.shape) == (11, 3) and data.edge_index.shape[0] == 2 and tuple(data.pos.shape) == (11, 2)
     image = env.render()
     assert image.dtype == np.uint8 and image.ndim == 3 and image.shape[2] == 3 and image.std() > 10
+
+
+@pytest.mark.parametrize("bad", [np.array([0.5, 99.0], np.float32), [0.5, 99], np.zeros((1, 2), np.float32)])
+def test_an_action_that_is_not_one_number_is_refused_naming_the_agent(bad):
+    env = afc_graph.parallel_env("cylinder11", **SHORT)
+    env.reset(seed=0)
+    actions = {a: np.zeros(1, np.float32) for a in env.agents}
+    actions["probe_7"] = bad
+    with pytest.raises(ValueError, match=r"the action of probe_7 has shape .*allowed: one number"):
+        env.step(actions)

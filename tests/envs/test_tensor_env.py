@@ -1,4 +1,3 @@
-import numpy as np
 import pytest
 import torch
 
@@ -64,3 +63,12 @@ def test_uncontrolled_reward_is_near_zero_and_divergence_is_not_a_reward(env):
 def test_graph_form(env):
     x, edge_index = env.graph()
     assert x.shape == (3, 11, 3) and edge_index.shape == (2, 2 * len(env.probe_graph.edges))
+
+
+def test_each_agent_is_clipped_before_the_mean(env):
+    """Ten agents at -1 and one at +21 command the mean of the clipped actions, -9/11, not +1."""
+    per_node = torch.full((3, 11), -1.0)
+    per_node[:, 4] = 21.0
+    torch.testing.assert_close(env.jet_command(per_node), torch.full((3,), -9.0 / 11.0) * env.max_strength)
+    torch.testing.assert_close(env.jet_command(torch.tensor([3.0, -7.0, 0.5])),
+                               torch.tensor([1.0, -1.0, 0.5]) * env.max_strength)

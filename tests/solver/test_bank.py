@@ -27,10 +27,6 @@ def test_round_trip_and_reset_at(tmp_path):
     assert not list(tmp_path.glob("*.tmp"))  # atomic write leaves no temporary behind
     native_path = bank_mod.save(dataclasses.replace(bank, backend="native"), tmp_path / "n.pt")
     assert bank_mod.load(native_path, cfg).backend == "native"  # provenance, not part of the cache key
-    older = torch.load(native_path, weights_only=True)
-    del older["backend"]  # files written before the backend was recorded
-    torch.save(older, tmp_path / "old.pt")
-    assert bank_mod.load(tmp_path / "old.pt", cfg).backend == "unknown"
 
     flow = CylinderFlow(cfg)
     state = flow.initial_state(4)
@@ -54,6 +50,23 @@ def test_corrupted_file_is_rejected(tmp_path):
         bank_mod.load(path, cfg)
     path.write_bytes(b"not a torch file")
     with pytest.raises(BankError, match="unreadable or corrupted"):
+        bank_mod.load(path, cfg)
+
+
+@pytest.mark.parametrize("tamper", [
+    lambda d: d["uncontrolled"].update(mean_cd=3.621),  # shifts every reward of a relative-drag scenario
+    lambda d: d.update(symmetric_cd=2.5),
+    lambda d: d["series"].__setitem__((0, 3), 9.0),
+    lambda d: d["settings"].update(warmup=10.0),
+    lambda d: d.update(backend="native"),
+])
+def test_the_checksum_covers_every_field_not_only_the_states(tmp_path, tamper):
+    cfg = SolverConfig(cells_per_diameter=6)
+    path = bank_mod.save(_small_bank(cfg), tmp_path / "b.pt")
+    data = torch.load(path, weights_only=True)
+    tamper(data)
+    torch.save(data, path)
+    with pytest.raises(BankError, match="failed its checksum"):
         bank_mod.load(path, cfg)
 
 

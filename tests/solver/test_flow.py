@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 import torch
 
-from afc_graph.solver import CylinderFlow, FlowState, SimulationDiverged, SolverConfig
+from afc_graph.solver import CylinderFlow, FlowState, SimulationDiverged, SolverConfig, step
 from afc_graph.solver.lattice import OPPOSITE, VELOCITIES, WEIGHTS, equilibrium, moments
 
 
@@ -21,10 +21,11 @@ def test_walls_and_resting_inlet_conserve_mass_exactly():
     # (30 steps carry sound 17 cells; the outlet is 129 cells away), collision, streaming and half-way
     # bounce-back must conserve mass to round-off.
     flow = CylinderFlow(SolverConfig(cells_per_diameter=6, cylinder=False), dtype=torch.float64)
-    flow._wall_term.zero_()
+    flow.tables.wall_term.zero_()
     x = torch.arange(flow.nx, dtype=torch.float64)[:, None]
     y = torch.arange(flow.ny, dtype=torch.float64)[None, :]
-    rho = 1 + 0.01 * torch.exp(-((x - 3) ** 2 + (y - 12) ** 2) / 8)  # 3 cells from the inlet; sound reaches inlet and walls
+    # 3 cells from the inlet; sound reaches inlet and walls
+    rho = 1 + 0.01 * torch.exp(-((x - 3) ** 2 + (y - 12) ** 2) / 8)
     zero = torch.zeros(1, flow.nx, flow.ny, dtype=torch.float64)
     f = equilibrium(rho[None].expand(1, -1, -1), zero, zero)
     state = FlowState(f, torch.zeros(1, dtype=torch.float64), torch.zeros(1, dtype=torch.long))
@@ -166,18 +167,21 @@ def test_inductor_compiled_step_agrees_with_eager():
 
 def _push_step(flow, f, q1):
     """Textbook collide-then-push step on pre-collision populations, from the geometry's link table."""
-    post = flow._collide(f, flow._omega_plus, flow._omega_minus)
+    post = step.collide(f, *step.column_rates(flow.tables))
     new = torch.stack([torch.roll(post[:, d], shifts=c, dims=(1, 2)) for d, c in enumerate(VELOCITIES)], dim=1)
     _, ux, uy = moments(f[:, :, -1:])
     for d in (3, 6, 7):  # outlet: anti-bounce-back at rho = 1
         cu = VELOCITIES[d][0] * ux[:, 0] + VELOCITIES[d][1] * uy[:, 0]
-        new[:, d, -1] = -post[:, OPPOSITE[d], -1] + 2 * WEIGHTS[d] * (1 + 4.5 * cu * cu - 1.5 * (ux[:, 0] ** 2 + uy[:, 0] ** 2))
+        usq = 1.5 * (ux[:, 0] ** 2 + uy[:, 0] ** 2)
+        new[:, d, -1] = -post[:, OPPOSITE[d], -1] + 2 * WEIGHTS[d] * (1 + 4.5 * cu * cu - usq)
     links, flat = flow.geometry.links, post.reshape(f.shape[0], -1)
-    value = (torch.as_tensor(links.weight1) * flat[:, links.source1] + torch.as_tensor(links.weight2) * flat[:, links.source2]
+    value = (torch.as_tensor(links.weight1) * flat[:, links.source1]
+             + torch.as_tensor(links.weight2) * flat[:, links.source2]
              + torch.as_tensor(links.weight3) * flat[:, links.source3] + torch.as_tensor(links.wall_term)
              + torch.as_tensor(links.jet_term) * q1[:, None])
     new.reshape(f.shape[0], -1)[:, links.target] = value
-    return torch.where(flow._solid, flow._rest, new)
+    rest = torch.tensor(WEIGHTS, dtype=f.dtype).view(9, 1, 1)
+    return torch.where(flow._solid, rest, new)
 
 
 @pytest.mark.parametrize("kw", [dict(), dict(symmetric=True), dict(cylinder_interpolation="quadratic")])
@@ -187,12 +191,12 @@ def test_one_pass_step_equals_textbook_collide_and_push(kw):
     flow = CylinderFlow(cfg, dtype=torch.float64)
     pre = _perturbed(flow, 2).populations
     q = torch.tensor([0.04, -0.02], dtype=torch.float64)
-    start = FlowState(flow._collide(pre, flow._omega_plus, flow._omega_minus), torch.zeros(2, dtype=torch.float64),
+    start = FlowState(step.collide(pre, *step.column_rates(flow.tables)), torch.zeros(2, dtype=torch.float64),
                       torch.zeros(2, dtype=torch.long))
     state, _ = flow.advance(start, q, 30)
     for _ in range(30):
         pre = _push_step(flow, pre, q)
-    expected = flow._collide(pre, flow._omega_plus, flow._omega_minus)
+    expected = step.collide(pre, *step.column_rates(flow.tables))
     assert float(((state.populations - expected).abs() * ~flow._solid).max()) < 1e-12
 
 
@@ -220,8 +224,8 @@ def test_rebuilt_boundary_form_equals_the_eager_form(symmetric):
     f = a = _perturbed(flow, 2).populations
     q = torch.tensor([0.03, -0.05], dtype=torch.float64)
     for _ in range(30):
-        f, force_rebuilt = flow._step(f, q)
-        a, force_eager = flow._step_eager(a, q)
+        f, force_rebuilt = step.step_rebuilt(flow.tables, f, q)
+        a, force_eager = step.step_eager(flow.tables, a, q)
     fluid = ~flow._solid
     assert float(((f - a).abs() * fluid).max()) < 1e-12
     torch.testing.assert_close(force_rebuilt, force_eager, rtol=0, atol=1e-12)

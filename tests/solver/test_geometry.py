@@ -6,7 +6,8 @@ import pytest
 from afc_graph.solver import SolverConfig, build_geometry
 
 
-@pytest.mark.parametrize("n, scheme", [(8, "linear"), (10, "linear"), (20, "linear"), (10, "quadratic"), (20, "quadratic")])
+@pytest.mark.parametrize("n, scheme", [(8, "linear"), (10, "linear"), (20, "linear"), (10, "quadratic"),
+                                       (20, "quadratic")])
 def test_cylinder_links_cut_the_circle_at_q_in_0_1(n, scheme):
     geo = build_geometry(SolverConfig(cells_per_diameter=n, cylinder_interpolation=scheme))
     links = geo.links

@@ -1,10 +1,11 @@
 import pytest
 import torch
 
-from afc_graph.solver import CylinderFlow, FlowState, SolverConfig, native
+from afc_graph.solver import CylinderFlow, FlowState, SolverConfig
+from afc_graph.solver.backends import native
 
 CASES = [dict(), dict(symmetric=True), dict(cylinder_interpolation="quadratic", cylinder_offset=0.0),
-         dict(jet_mass_correction=False, jet_time_constant=0.0)]
+         dict(jet_mass_correction=False, jet_time_constant=0.0), dict(bulk_viscosity_ratio=20.0)]
 
 
 def _perturbed(flow, batch, seed=0):
@@ -84,9 +85,9 @@ def test_a_batch_split_over_threads_gives_the_same_result_as_one_thread():
     flow = CylinderFlow(SolverConfig(cells_per_diameter=8), compile="native")
     state = _perturbed(flow, 5)
     command = torch.linspace(-0.05, 0.05, 5)
-    one = flow._native.advance(state.populations, state.jet_strength, command, 12, flow._blend, threads=1)
+    one = flow.stepper.advance(state.populations, state.jet_strength, command, 12, flow._blend, threads=1)
     for threads in (2, 3, 5, 8):
-        split = flow._native.advance(state.populations, state.jet_strength, command, 12, flow._blend, threads=threads)
+        split = flow.stepper.advance(state.populations, state.jet_strength, command, 12, flow._blend, threads=threads)
         for a, b in zip(one, split):
             assert torch.equal(a, b)
 
@@ -99,3 +100,30 @@ def test_a_state_that_does_not_fit_the_flow_is_refused_before_the_kernel_runs():
     state = flow.initial_state(1)
     with pytest.raises(ValueError, match="torch.float64"):
         flow.advance(FlowState(state.populations.double(), state.jet_strength, state.step), torch.zeros(1), 1)
+
+
+@pytest.mark.parametrize("damage", ["truncate", "flip"])
+def test_a_damaged_cached_kernel_is_rebuilt_never_loaded(tmp_path, monkeypatch, damage):
+    """A truncated shared object crashed every run (bus error) and flipped bits ran with wrong forces."""
+    built = native._build("double", "_f64", tmp_path)
+    good = built.read_bytes()
+    if damage == "truncate":
+        built.write_bytes(good[: len(good) // 3])
+    else:
+        flipped = bytearray(good)
+        flipped[len(good) // 2] ^= 0x10
+        built.write_bytes(bytes(flipped))
+    monkeypatch.setattr(native, "_LOADED", {})
+    assert native.load(torch.float64, cache_dir=tmp_path) is not None
+    assert native._verified(built) and len(built.read_bytes()) == len(good)
+
+
+def test_a_kernel_cache_that_others_may_write_is_refused(tmp_path, monkeypatch):
+    shared = tmp_path / "native"
+    shared.mkdir()
+    shared.chmod(0o777)
+    monkeypatch.setattr(native, "_LOADED", {})
+    assert native.load(torch.float64, cache_dir=tmp_path) is None
+    assert "writable by others" in native.LAST_ERROR
+    shared.chmod(0o700)
+    assert native.load(torch.float64, cache_dir=tmp_path) is not None

@@ -1,9 +1,9 @@
-/* Native CPU kernel of the afc-graph D2Q9 TRT step (afc_graph/solver/native.py builds and loads it).
+/* Native CPU kernel of the afc-graph D2Q9 step (native.py beside it builds and loads it).
  *
- * It performs exactly the step of CylinderFlow._step (flow.py) with the same index tables:
+ * It performs exactly the step of step_rebuilt (afc_graph/solver/step.py) with the same tables:
  * links (interpolated bounce-back with the moving-wall and jet terms and the per-jet mass
  * correction), momentum-exchange force, outlet anti-bounce-back, a fused pull-stream and
- * TRT collision over every node, the boundary nodes rebuilt and collided again, solid
+ * collision (TRT with its own bulk relaxation) over every node, the boundary nodes rebuilt and collided again, solid
  * nodes reset. Why native: torch.compile's CPU code for the fused pull + collide keeps
  * three passes with masked loads and intermediates (measured 14 ns per node at 40 cells/D,
  * against 4-5 ns for the single pass below).
@@ -22,31 +22,37 @@
 #define CAT_(a, b) a##b
 #define CAT(a, b) CAT_(a, b)
 
-/* Mirrors native.Tables (ctypes): keep the field order in step with it. */
+/* The arrays of the step tables, in the order of the native fields of StepTables (tables.py).
+ * native.py builds the ctypes mirror of this struct from StepTables and compares its layout with
+ * lbm_layout() at load: a field added on one side only stops the kernel from loading. */
+#define TABLE_ARRAYS(X)                                                                              \
+    X(REAL, omega_plus) X(REAL, omega_minus) X(REAL, omega_bulk)   /* (nx) per column */            \
+    X(int64_t, source1) X(int64_t, source2) X(int64_t, source3)    /* (L) interpolation sources */  \
+    X(REAL, weight1) X(REAL, weight2) X(REAL, weight3)                                              \
+    X(REAL, wall_term) X(REAL, jet_term)                                                            \
+    X(int64_t, jet_id)                  /* (L) 0: no jet, 1: upper, 2: lower */                     \
+    X(REAL, jet_shape)                  /* (L) share of its jet's residual */                       \
+    X(int64_t, link_slot)               /* (L) slot in the (9, Nb) boundary block */                \
+    X(int64_t, cylinder)                /* (Lc) link index */                                       \
+    X(REAL, cylinder_c) X(REAL, cylinder_uj)                       /* (Lc, 2) */                    \
+    X(int64_t, bsrc) X(int64_t, bdest)  /* (9 Nb) pull sources and destinations */                  \
+    X(REAL, b_omega_plus) X(REAL, b_omega_minus) X(REAL, b_omega_bulk)             /* (Nb) */       \
+    X(int64_t, outlet_node)             /* (No) */                                                  \
+    X(int64_t, outlet_slot)             /* (3, No) slots of directions 3, 6, 7 */                   \
+    X(int64_t, solid_node)              /* (Ns) */
+
+#define AS_LENGTH(type, name) int64_t len_##name;
+#define AS_POINTER(type, name) const type *name;
+#define AS_NAME(type, name) "," #type " " #name
+
 typedef struct {
-    int64_t nx, ny;
-    const REAL *omega_plus, *omega_minus;       /* (nx) relaxation rates per column */
-    int64_t n_links;
-    const int64_t *source1, *source2, *source3; /* (L) interpolation sources */
-    const REAL *weight1, *weight2, *weight3;    /* (L) */
-    const REAL *wall_term, *jet_term;           /* (L) */
-    const int64_t *jet_id;                      /* (L) 0: no jet, 1: upper, 2: lower */
-    const REAL *jet_shape;                      /* (L) share of its jet's residual */
-    int64_t jet_correct;
-    const int64_t *link_slot;                   /* (L) slot in the (9, Nb) boundary block */
-    int64_t n_cylinder;
-    const int64_t *cylinder;                    /* (Lc) link index */
-    const REAL *cylinder_c, *cylinder_uj;       /* (Lc, 2) */
-    int64_t n_boundary;
-    const int64_t *bsrc, *bdest;                /* (9 * Nb) pull sources and destinations */
-    const REAL *b_omega_plus, *b_omega_minus;   /* (Nb) */
-    int64_t n_outlet;
-    const int64_t *outlet_node;                 /* (No) */
-    const int64_t *outlet_slot;                 /* (3, No) slots of directions 3, 6, 7 */
-    int64_t n_solid;
-    const int64_t *solid_node;                  /* (Ns) */
-    REAL *scratch;                              /* (L + 9 Nb) */
+    int64_t nx, ny, jet_correct;
+    TABLE_ARRAYS(AS_LENGTH)
+    TABLE_ARRAYS(AS_POINTER)
+    REAL *scratch; /* (L + 9 Nb) */
 } Tables;
+
+const char *CAT(lbm_layout, SUFFIX)(void) { return "nx,ny,jet_correct" TABLE_ARRAYS(AS_NAME); }
 
 /* The nine source and nine destination streams never overlap (f and o are different buffers). */
 #if defined(__clang__)
@@ -59,27 +65,40 @@ typedef struct {
 
 static const REAL W0 = (REAL)(4.0 / 9.0), W1 = (REAL)(1.0 / 9.0), W5 = (REAL)(1.0 / 36.0);
 
-/* TRT collision of the nine pulled populations p0..p8 (direction order of lattice.py). */
-#define COLLIDE(p0, p1, p2, p3, p4, p5, p6, p7, p8, wp, wm, o0, o1, o2, o3, o4, o5, o6, o7, o8) do { \
+/* Collision of the nine pulled populations p0..p8 (direction order of lattice.py): TRT with rates
+ * wp (even) and wm (odd), the energy moment e and the energy-square moment eps relaxed at wb
+ * instead of wp (step.py: collide). Moment weights: e -4 (rest), -1 (axes), 2 (diagonals);
+ * eps 4, -2, 1. */
+#define COLLIDE(p0, p1, p2, p3, p4, p5, p6, p7, p8, wp, wm, wb, o0, o1, o2, o3, o4, o5, o6, o7, o8) do { \
     const REAL rho_ = p0 + p1 + p2 + p3 + p4 + p5 + p6 + p7 + p8;                               \
     const REAL ux_ = ((p1 + p5 + p8) - (p3 + p6 + p7)) / rho_;                                    \
     const REAL uy_ = ((p2 + p5 + p6) - (p4 + p7 + p8)) / rho_;                                    \
     const REAL usq_ = (REAL)1.5 * (ux_ * ux_ + uy_ * uy_);                                        \
     const REAL hp_ = (REAL)0.5 * (wp), hm_ = (REAL)0.5 * (wm);                                    \
     const REAL r1_ = W1 * rho_, r5_ = W5 * rho_;                                                  \
-    o0 = p0 - (wp) * (p0 - W0 * rho_ * ((REAL)1 - usq_));                                          \
-    PAIR(p1, p3, ux_, r1_, o1, o3);                                                               \
-    PAIR(p2, p4, uy_, r1_, o2, o4);                                                               \
-    PAIR(p5, p7, ux_ + uy_, r5_, o5, o7);                                                         \
-    PAIR(p6, p8, uy_ - ux_, r5_, o6, o8);                                                         \
+    const REAL n0_ = p0 - W0 * rho_ * ((REAL)1 - usq_);                                           \
+    REAL axes_ = 0, diagonals_ = 0; /* sums of the non-equilibrium over the axis and diagonal directions */ \
+    o0 = p0 - (wp) * n0_;                                                                         \
+    PAIR(p1, p3, ux_, r1_, o1, o3, axes_);                                                        \
+    PAIR(p2, p4, uy_, r1_, o2, o4, axes_);                                                        \
+    PAIR(p5, p7, ux_ + uy_, r5_, o5, o7, diagonals_);                                             \
+    PAIR(p6, p8, uy_ - ux_, r5_, o6, o8, diagonals_);                                             \
+    const REAL rate_ = ((wb) - (wp)) / (REAL)36;                                                  \
+    const REAL de_ = rate_ * ((REAL)-4 * n0_ - axes_ + (REAL)2 * diagonals_);                     \
+    const REAL dq_ = rate_ * ((REAL)4 * n0_ - (REAL)2 * axes_ + diagonals_);                      \
+    const REAL da_ = -de_ - (REAL)2 * dq_, dd_ = (REAL)2 * de_ + dq_;                             \
+    o0 -= (REAL)-4 * de_ + (REAL)4 * dq_;                                                         \
+    o1 -= da_; o2 -= da_; o3 -= da_; o4 -= da_;                                                   \
+    o5 -= dd_; o6 -= dd_; o7 -= dd_; o8 -= dd_;                                                   \
 } while (0)
 
-/* Directions i and opp(i) with c_i . u = cu and weight * rho = wr. */
-#define PAIR(pi, pj, cu, wr, oi, oj) do {                                                         \
+/* Directions i and opp(i) with c_i . u = cu and weight * rho = wr; adds their non-equilibrium to sum. */
+#define PAIR(pi, pj, cu, wr, oi, oj, sum) do {                                                    \
     const REAL even_ = (wr) * ((REAL)1 + (REAL)4.5 * (cu) * (cu) - usq_);                         \
     const REAL odd_ = (wr) * (REAL)3 * (cu);                                                      \
     const REAL ni_ = pi - (even_ + odd_), nj_ = pj - (even_ - odd_);                              \
     const REAL sym_ = hp_ * (ni_ + nj_), anti_ = hm_ * (ni_ - nj_);                               \
+    sum += ni_ + nj_;                                                                             \
     oi = pi - sym_ - anti_;                                                                       \
     oj = pj - sym_ + anti_;                                                                       \
 } while (0)
@@ -95,7 +114,7 @@ static inline int64_t shift(int d, int64_t ny) {
  * (their out-of-range pulls feed boundary nodes, which are rebuilt afterwards). */
 static void bulk_column(const Tables *t, const REAL *restrict f, REAL *restrict o, int64_t x) {
     const int64_t ny = t->ny, xy = t->nx * ny, base = x * ny;
-    const REAL wp = t->omega_plus[x], wm = t->omega_minus[x];
+    const REAL wp = t->omega_plus[x], wm = t->omega_minus[x], wb = t->omega_bulk[x];
     if (x >= 2 && x < t->nx - 2) {
         const REAL *restrict s0 = f + base, *restrict s1 = f + xy + base - shift(1, ny),
                    *restrict s2 = f + 2 * xy + base - shift(2, ny), *restrict s3 = f + 3 * xy + base - shift(3, ny),
@@ -109,7 +128,7 @@ static void bulk_column(const Tables *t, const REAL *restrict f, REAL *restrict 
         for (int64_t y = 0; y < ny; ++y) {
             const REAL p0 = s0[y], p1 = s1[y], p2 = s2[y], p3 = s3[y], p4 = s4[y], p5 = s5[y], p6 = s6[y],
                        p7 = s7[y], p8 = s8[y];
-            COLLIDE(p0, p1, p2, p3, p4, p5, p6, p7, p8, wp, wm,
+            COLLIDE(p0, p1, p2, p3, p4, p5, p6, p7, p8, wp, wm, wb,
                     d0[y], d1[y], d2[y], d3[y], d4[y], d5[y], d6[y], d7[y], d8[y]);
         }
         return;
@@ -122,7 +141,7 @@ static void bulk_column(const Tables *t, const REAL *restrict f, REAL *restrict 
             p[d] = f[d * xy + src];
         }
         const int64_t n = base + y;
-        COLLIDE(p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8], wp, wm,
+        COLLIDE(p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8], wp, wm, wb,
                 o[n], o[xy + n], o[2 * xy + n], o[3 * xy + n], o[4 * xy + n], o[5 * xy + n], o[6 * xy + n],
                 o[7 * xy + n], o[8 * xy + n]);
     }
@@ -130,7 +149,7 @@ static void bulk_column(const Tables *t, const REAL *restrict f, REAL *restrict 
 
 /* One step of one flow: post-collision f -> post-collision o; force (2) in lattice units. */
 static void step_flow(const Tables *t, const REAL *restrict f, REAL *restrict o, REAL q, REAL *force) {
-    const int64_t xy = t->nx * t->ny, nl = t->n_links, nb = t->n_boundary, no = t->n_outlet;
+    const int64_t xy = t->nx * t->ny, nl = t->len_source1, nb = t->len_b_omega_plus, no = t->len_outlet_node;
     REAL *value = t->scratch, *local = t->scratch + nl;
     REAL leak[3] = {0, 0, 0};
     for (int64_t l = 0; l < nl; ++l) {
@@ -144,7 +163,7 @@ static void step_flow(const Tables *t, const REAL *restrict f, REAL *restrict o,
         for (int64_t l = 0; l < nl; ++l)
             if (t->jet_id[l]) value[l] -= leak[t->jet_id[l]] * t->jet_shape[l];
     REAL fx = 0, fy = 0;
-    for (int64_t k = 0; k < t->n_cylinder; ++k) {
+    for (int64_t k = 0; k < t->len_cylinder; ++k) {
         const int64_t l = t->cylinder[k];
         const REAL g = f[t->source1[l]], v = value[l];
         fx -= (g + v) * t->cylinder_c[2 * k] + q * (g - v) * t->cylinder_uj[2 * k];
@@ -172,12 +191,12 @@ static void step_flow(const Tables *t, const REAL *restrict f, REAL *restrict o,
         REAL *b = local + k;
         REAL r[9];
         COLLIDE(b[0], b[nb], b[2 * nb], b[3 * nb], b[4 * nb], b[5 * nb], b[6 * nb], b[7 * nb], b[8 * nb],
-                t->b_omega_plus[k], t->b_omega_minus[k], r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7], r[8]);
+                t->b_omega_plus[k], t->b_omega_minus[k], t->b_omega_bulk[k], r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7], r[8]);
         for (int d = 0; d < 9; ++d) o[t->bdest[d * nb + k]] = r[d];
     }
     static const REAL rest[9] = {4.0 / 9.0, 1.0 / 9.0, 1.0 / 9.0, 1.0 / 9.0, 1.0 / 9.0,
                                  1.0 / 36.0, 1.0 / 36.0, 1.0 / 36.0, 1.0 / 36.0};
-    for (int64_t k = 0; k < t->n_solid; ++k)
+    for (int64_t k = 0; k < t->len_solid_node; ++k)
         for (int d = 0; d < 9; ++d) o[d * xy + t->solid_node[k]] = rest[d];
 }
 

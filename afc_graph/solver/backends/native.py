@@ -1,11 +1,13 @@
 """Native CPU kernel of the solver step: build, cache and call ``lbm_kernel.c``.
 
-``torch.compile`` keeps the fused pull + TRT collision in three passes with masked loads
-on the CPU; the C kernel does the same step (same index tables as
-``CylinderFlow._step``) in one pass and runs ``n_steps`` steps per call. It is compiled
+``torch.compile`` keeps the fused pull + collision in three passes with masked loads
+on the CPU; the C kernel does the same step (:func:`~afc_graph.solver.step.step_rebuilt`,
+from the same :class:`~afc_graph.solver.tables.StepTables`) in one pass and runs ``n_steps``
+steps per call. It is compiled
 once per machine with the system C compiler (``$CC``, default ``cc``) into the cache
 directory (``$AFC_GRAPH_CACHE`` or the user cache dir), keyed by the source, the flags,
-the compiler and the CPU; the shared object is written atomically.
+the compiler and the CPU; the shared object is written atomically, its SHA-256 recorded beside it
+and checked before every load (a mismatch rebuilds it), in a directory only this user may write.
 
 :func:`load` returns ``None`` (with the reason in :data:`LAST_ERROR`) where no compiler
 works; :class:`~afc_graph.solver.CylinderFlow` then falls back to ``torch.compile``.
@@ -22,8 +24,11 @@ import tempfile
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-import numpy as np
 import torch
+
+from ..cache import default_cache_dir
+from ..tables import StepTables
+from . import Backend, BackendUnavailable, register
 
 SOURCE = Path(__file__).with_name("lbm_kernel.c")
 FLAGS = ("-O3", "-std=c11", "-fPIC", "-shared", "-fno-math-errno")
@@ -31,28 +36,38 @@ FLAGS = ("-O3", "-std=c11", "-fPIC", "-shared", "-fno-math-errno")
 ARCH_FLAGS = ("-march=native",)
 _SUFFIX = {torch.float32: ("float", "_f32", ctypes.c_float), torch.float64: ("double", "_f64", ctypes.c_double)}
 _LOADED: dict = {}
-#: Table sizes of the kernel, each the length of one of its arrays.
-_COUNTS = {"n_links": "source1", "n_cylinder": "cylinder", "n_boundary": "b_omega_plus", "n_outlet": "outlet_node",
-           "n_solid": "solid_node"}
 #: Why the last :func:`load` returned ``None``.
 LAST_ERROR: str | None = None
 
 
-class NativeUnavailable(RuntimeError):
+class NativeUnavailable(BackendUnavailable):
     """The native kernel could not be built or loaded (no C compiler, unsupported dtype or device)."""
 
 
-class Tables(ctypes.Structure):
-    """Mirror of the ``Tables`` struct of ``lbm_kernel.c`` (same field order)."""
+def _layout() -> list[tuple[str, str]]:
+    """``(kind, name)`` of every field the kernel receives, in struct order.
 
-    _fields_ = [(name, ctypes.c_int64 if kind == "n" else ctypes.c_void_p) for name, kind in (
-        ("nx", "n"), ("ny", "n"), ("omega_plus", "p"), ("omega_minus", "p"), ("n_links", "n"),
-        ("source1", "p"), ("source2", "p"), ("source3", "p"), ("weight1", "p"), ("weight2", "p"), ("weight3", "p"),
-        ("wall_term", "p"), ("jet_term", "p"), ("jet_id", "p"), ("jet_shape", "p"), ("jet_correct", "n"),
-        ("link_slot", "p"), ("n_cylinder", "n"), ("cylinder", "p"), ("cylinder_c", "p"), ("cylinder_uj", "p"),
-        ("n_boundary", "n"), ("bsrc", "p"), ("bdest", "p"), ("b_omega_plus", "p"), ("b_omega_minus", "p"),
-        ("n_outlet", "n"), ("outlet_node", "p"), ("outlet_slot", "p"), ("n_solid", "n"), ("solid_node", "p"),
-        ("scratch", "p"))]
+    ``kind``: ``"n"`` an integer, ``"REAL"`` or ``"int64_t"`` an array of that C type.
+    """
+    c_type = {"n": "n", "real": "REAL", "index": "int64_t"}
+    return [(c_type[f.metadata["kind"]], f.name) for f in StepTables.native_fields()]
+
+
+def _struct_type() -> type[ctypes.Structure]:
+    """The ctypes mirror of the kernel's ``Tables``: the integers, one length per array, the arrays, scratch."""
+    layout = _layout()
+    ints = [(name, ctypes.c_int64) for kind, name in layout if kind == "n"]
+    arrays = [name for kind, name in layout if kind != "n"]
+    fields = ints + [(f"len_{name}", ctypes.c_int64) for name in arrays] + [(name, ctypes.c_void_p) for name in arrays]
+    return type("Tables", (ctypes.Structure,), {"_fields_": fields + [("scratch", ctypes.c_void_p)]})
+
+
+def layout_string() -> str:
+    """What the kernel's ``lbm_layout`` must return for the struct above (checked at load)."""
+    return ",".join(name if kind == "n" else f"{kind} {name}" for kind, name in _layout())
+
+
+Tables = _struct_type()
 
 
 def _cpu_id() -> str:
@@ -77,10 +92,11 @@ def _build(real: str, suffix: str, cache_dir: Path) -> Path:
     source = SOURCE.read_bytes()
     key = hashlib.sha256(b"\0".join([source, " ".join(FLAGS + ARCH_FLAGS).encode(), version.encode(),
                                      _cpu_id().encode(), real.encode()])).hexdigest()[:16]
-    target = cache_dir / "native" / f"lbm_kernel{suffix}-{key}.so"
-    if target.exists():
+    target = _private_dir(cache_dir / "native") / f"lbm_kernel{suffix}-{key}.so"
+    if _verified(target):
         return target
-    target.parent.mkdir(parents=True, exist_ok=True)
+    target.unlink(missing_ok=True)
+    _digest_path(target).unlink(missing_ok=True)
     fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=target.name, suffix=".tmp")
     os.close(fd)
     errors = []
@@ -89,12 +105,55 @@ def _build(real: str, suffix: str, cache_dir: Path) -> Path:
             cmd = [cc, *FLAGS, *arch, f"-DREAL={real}", f"-DSUFFIX={suffix}", str(SOURCE), "-o", tmp]
             run = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
             if run.returncode == 0:
+                # the digest first: a shared object without its digest is never loaded
+                _write_digest(target, _file_digest(Path(tmp)))
                 os.replace(tmp, target)
                 return target
             errors.append(f"{' '.join(cmd)}: {run.stderr.strip()[-500:]}")
         raise NativeUnavailable("C compiler failed: " + " | ".join(errors))
     finally:
         Path(tmp).unlink(missing_ok=True)
+
+
+def _private_dir(path: Path) -> Path:
+    """``path``, created readable and writable by this user only; refused if others may write to it.
+
+    The kernel is loaded into the process: a directory that someone else can write to would let them
+    plant code there.
+    """
+    path.mkdir(mode=0o700, parents=True, exist_ok=True)
+    st = path.stat()
+    if hasattr(os, "getuid") and st.st_uid != os.getuid():
+        raise NativeUnavailable(f"kernel cache directory {path} belongs to another user; set $AFC_GRAPH_CACHE "
+                                "to a directory of your own")
+    if st.st_mode & 0o022:
+        raise NativeUnavailable(f"kernel cache directory {path} is writable by others (mode {st.st_mode & 0o777:o}); "
+                                f"chmod 700 it or set $AFC_GRAPH_CACHE to a private directory")
+    return path
+
+
+def _digest_path(target: Path) -> Path:
+    return target.with_name(target.name + ".sha256")
+
+
+def _file_digest(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def _write_digest(target: Path, digest: str) -> None:
+    fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=target.name, suffix=".tmp")
+    with os.fdopen(fd, "w") as fh:
+        fh.write(digest + "\n")
+    os.replace(tmp, _digest_path(target))
+
+
+def _verified(target: Path) -> bool:
+    """Whether ``target`` exists and its bytes match the digest recorded when it was built."""
+    try:
+        recorded = _digest_path(target).read_text().strip()
+        return target.is_file() and _file_digest(target) == recorded
+    except OSError:
+        return False
 
 
 def load(dtype=torch.float32, cache_dir=None):
@@ -105,18 +164,19 @@ def load(dtype=torch.float32, cache_dir=None):
         return None
     if dtype in _LOADED:
         return _LOADED[dtype]
-    from .bank import default_cache_dir  # the cache root shared with the start-state banks
-
     real, suffix, c_real = _SUFFIX[dtype]
     root = Path(cache_dir) if cache_dir is not None else default_cache_dir()
     try:
-        path = _build(real, suffix, root)
-        try:
-            lib = ctypes.CDLL(str(path))
-        except OSError:  # a damaged cache entry (e.g. truncated by a full disk): build it once more
-            path.unlink(missing_ok=True)
-            lib = ctypes.CDLL(str(_build(real, suffix, root)))
+        # _build checks the cached file against the digest recorded at build time and rebuilds it on a
+        # mismatch (truncated by a full disk, bit flips, replaced): a damaged file is never mapped
+        lib = ctypes.CDLL(str(_build(real, suffix, root)))
         fn = getattr(lib, f"lbm_advance{suffix}")
+        layout_fn = getattr(lib, f"lbm_layout{suffix}")
+        layout_fn.restype = ctypes.c_char_p
+        found = layout_fn().decode()
+        if found != layout_string():
+            raise NativeUnavailable(f"the kernel's Tables struct ({found}) differs from StepTables "
+                                    f"({layout_string()}); keep lbm_kernel.c in step with tables.py")
     except (NativeUnavailable, OSError, subprocess.SubprocessError, AttributeError) as exc:
         LAST_ERROR = str(exc)
         return None
@@ -127,36 +187,39 @@ def load(dtype=torch.float32, cache_dir=None):
     return fn
 
 
-class NativeStepper:
-    """The step of a :class:`~afc_graph.solver.CylinderFlow` on the native kernel (CPU, float32/float64).
+@register
+class Native(Backend):
+    """The step on the native kernel (CPU, float32/float64).
 
-    Holds contiguous copies of the flow's index tables (the struct points into them; ``tables``
-    maps the struct's array fields and ``nx``, ``ny``, ``jet_correct`` to values, the sizes follow
-    from the arrays) and one scratch buffer per thread it splits a batch over; one ``advance``
-    at a time per stepper.
+    Holds contiguous CPU copies of the step tables (the struct points into them) and one scratch
+    buffer per thread it splits a batch over; one ``advance`` at a time per instance.
     """
 
-    def __init__(self, flow, tables: dict):
-        if flow.device.type != "cpu":
-            raise NativeUnavailable(f"the native kernel runs on the CPU (got device {flow.device})")
-        self._fn = load(flow.dtype)
+    name = "native"
+    description = "native kernel"
+
+    def __init__(self, tables: StepTables, device, dtype):
+        super().__init__(tables, device, dtype)
+        if torch.device(device).type != "cpu":
+            raise NativeUnavailable(f"the native kernel runs on the CPU (got device {device})")
+        self._fn = load(dtype)
         if self._fn is None:
             raise NativeUnavailable(LAST_ERROR or "native kernel unavailable")
-        self.dtype = flow.dtype
         self._keep = {}
         struct = Tables()
-        for name, value in tables.items():
-            if isinstance(value, (int, np.integer)):
+        for kind, name in _layout():
+            value = getattr(tables, name)
+            if kind == "n":
                 setattr(struct, name, int(value))
                 continue
             t = value.detach().to("cpu").contiguous()
-            t = t.to(torch.int64) if not t.is_floating_point() else t.to(self.dtype)
+            t = t.to(torch.int64 if kind == "int64_t" else dtype)
             self._keep[name] = t
+            setattr(struct, f"len_{name}", t.numel())
             setattr(struct, name, t.data_ptr())
-        for count, array in _COUNTS.items():
-            setattr(struct, count, self._keep[array].numel())
-        self._scratch_size = struct.n_links + 9 * struct.n_boundary  # link values, then the (9, Nb) block
-        self._keep["scratch"] = torch.empty(self._scratch_size, dtype=self.dtype)
+        # link values, then the (9, Nb) boundary block
+        self._scratch_size = struct.len_source1 + 9 * struct.len_b_omega_plus
+        self._keep["scratch"] = torch.empty(self._scratch_size, dtype=dtype)
         struct.scratch = self._keep["scratch"].data_ptr()
         self._struct = struct
         self._workers: list = []  # per extra thread: (Tables copy, its scratch buffer)

@@ -1,0 +1,74 @@
+"""How accurate a solver configuration is, as measured, and a warning when a run uses one that misses the bar.
+
+The accuracy bar (docs/validation.md): uncontrolled ⟨C_D⟩, Strouhal number and symmetric drag within 1%
+of 3.205 / 0.300 / 2.933, C_L,max within 2% of 1.00, the jet-response case within 2% of the converged
+(80 cells/D) result for ⟨C_D⟩, ⟨C_L⟩ and St, and the jet mass flux within 1%. ``accuracy.json`` beside
+this module holds the errors measured by ``benchmarks/accuracy_cost.py`` for the configurations the
+package ships or documents, keyed by the full solver configuration.
+
+Example::
+
+    >>> from afc_graph.solver import SolverConfig
+    >>> from afc_graph.accuracy import measured_errors
+    >>> errors = measured_errors(SolverConfig(cells_per_diameter=10, lattice_velocity=0.05))
+    >>> round(errors["mean_cd"], 3)  # doctest: +SKIP
+    0.078
+"""
+
+from __future__ import annotations
+
+import json
+import warnings
+from functools import lru_cache
+from importlib import resources
+
+from .solver import SolverConfig
+
+#: Largest allowed |relative error| per quantity (the jet-flux error is already relative to the command).
+BAR = {"mean_cd": 0.01, "strouhal": 0.01, "symmetric_cd": 0.01, "cl_max": 0.02, "jet_mean_cd": 0.02,
+       "jet_mean_cl": 0.02, "jet_strouhal": 0.02, "jet_flux_error": 0.01}
+_WARNED: set = set()
+
+
+class AccuracyWarning(UserWarning):
+    """A run uses a solver configuration that misses the accuracy bar, or whose accuracy was never measured."""
+
+
+@lru_cache(maxsize=1)
+def _table() -> list[dict]:
+    text = resources.files(__package__).joinpath("accuracy.json").read_text(encoding="utf-8")
+    return json.loads(text)["configurations"]
+
+
+def measured_errors(config: SolverConfig) -> dict | None:
+    """Signed relative errors measured for exactly this configuration, or ``None`` if it was never measured."""
+    key = config.to_dict()
+    for entry in _table():
+        if {**SolverConfig().to_dict(), **entry["config"]} == key:
+            return dict(entry["errors"])
+    return None
+
+
+def misses(errors: dict) -> dict:
+    """The quantities of ``errors`` outside the bar."""
+    return {k: v for k, v in errors.items() if k in BAR and not abs(v) <= BAR[k]}
+
+
+def warn_if_inaccurate(config: SolverConfig, stacklevel: int = 3) -> None:
+    """Warn once per configuration when its measured errors miss the bar, or when it was never measured."""
+    key = json.dumps(config.to_dict(), sort_keys=True)
+    if key in _WARNED:
+        return
+    _WARNED.add(key)
+    errors = measured_errors(config)
+    if errors is None:
+        warnings.warn(f"the accuracy of this solver configuration ({config.cells_per_diameter} cells/D, lattice "
+                      f"velocity {config.lattice_velocity:g}) has not been measured; "
+                      "benchmarks/accuracy_cost.py measures it", AccuracyWarning, stacklevel=stacklevel)
+        return
+    bad = misses(errors)
+    if bad:
+        listed = ", ".join(f"{k} {100 * v:+.1f}%" for k, v in bad.items())
+        warnings.warn(f"this solver configuration ({config.cells_per_diameter} cells/D, lattice velocity "
+                      f"{config.lattice_velocity:g}) misses the accuracy bar (docs/validation.md): {listed}",
+                      AccuracyWarning, stacklevel=stacklevel)

@@ -66,22 +66,27 @@ def build_graph(positions: np.ndarray, connectivity: str, *, edges=None, k: int 
     pos = np.asarray(positions, dtype=float)
     n = len(pos)
     if connectivity == "edges":
-        e = np.asarray(edges if edges is not None else [], dtype=np.int64).reshape(-1, 2)
+        given = list(edges if edges is not None else [])
+        for k, pair in enumerate(given):
+            if (not isinstance(pair, (list, tuple)) or len(pair) != 2
+                    or not all(isinstance(i, (int, np.integer)) and not isinstance(i, bool) for i in pair)):
+                raise ValueError(f"edges[{k}]: got {pair!r}; allowed: a pair [i, j] of probe indices (integers)")
+        e = np.asarray(given, dtype=np.int64).reshape(-1, 2)
         if e.size and (e.min() < 0 or e.max() >= n):
-            raise ValueError(f"edge list refers to probe {int(e.max()) if e.max() >= n else int(e.min())}; "
-                             f"allowed: 0..{n - 1}")
+            raise ValueError(f"edges: refers to probe {int(e.max()) if e.max() >= n else int(e.min())}; "
+                             f"allowed: probe indices 0..{n - 1}")
     elif connectivity == "knn":
-        if k is None or not 1 <= k < n:
-            raise ValueError(f"knn needs 1 <= k < number of probes ({n}), got {k}")
+        if not isinstance(k, (int, np.integer)) or isinstance(k, bool) or not 1 <= k < n:
+            raise ValueError(f"k: got {k!r}; allowed: an integer with 1 <= k < number of probes ({n})")
         _, idx = cKDTree(pos).query(pos, k=k + 1)
         e = np.stack([np.repeat(np.arange(n), k), idx[:, 1:].ravel()], axis=1)
     elif connectivity == "radius":
-        if radius is None or radius <= 0:
-            raise ValueError(f"radius connectivity needs radius > 0, got {radius}")
+        if radius is None or not 0 < radius <= 100:
+            raise ValueError(f"radius: got {radius!r}; allowed: a number in (0, 100] (D)")
         e = np.array(sorted(cKDTree(pos).query_pairs(radius)), dtype=np.int64).reshape(-1, 2)
     elif connectivity == "delaunay":
         if n < 3:
-            raise ValueError(f"delaunay needs at least 3 probes, got {n}")
+            raise ValueError(f"connectivity: got 'delaunay' for {n} probes; allowed: 'delaunay' needs at least 3")
         tri = Delaunay(pos).simplices
         e = np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [0, 2]]], axis=0)
     else:

@@ -87,21 +87,31 @@ def ring(radius: float, count: int, start_deg: float = 0.0) -> ProbeLayout:
     return ProbeLayout(radius * np.stack([np.cos(angles), np.sin(angles)], axis=1))
 
 
+#: Candidate points a random layout draws at most before it gives up.
+MAX_RANDOM_ATTEMPTS = 200_000
+
+
 def random_layout(count: int, seed: int, x_range=(0.6, 4.0), y_range=(-1.5, 1.5), min_radius=0.6,
                   min_spacing=0.15) -> ProbeLayout:
-    """``count`` probes drawn uniformly in a box, outside ``min_radius`` and ``min_spacing`` apart (reproducible)."""
+    """``count`` probes drawn uniformly in a box, outside ``min_radius`` and ``min_spacing`` apart (reproducible).
+
+    Gives up with a ``ValueError`` after ``min(10000 count, MAX_RANDOM_ATTEMPTS)`` candidates.
+    """
     rng = np.random.default_rng(seed)
-    chosen: list[np.ndarray] = []
-    for _ in range(10000 * max(count, 1)):
-        if len(chosen) == count:
+    chosen = np.empty((count, 2))
+    n = 0
+    for _ in range(min(10000 * max(count, 1), MAX_RANDOM_ATTEMPTS)):
+        if n == count:
             break
         p = np.array([rng.uniform(*x_range), rng.uniform(*y_range)])
-        if np.hypot(*p) < min_radius or any(np.hypot(*(p - q)) < min_spacing for q in chosen):
+        if np.hypot(*p) < min_radius or (n and np.min(np.hypot(*(chosen[:n] - p).T)) < min_spacing):
             continue
-        chosen.append(p)
-    if len(chosen) < count:
-        raise ValueError(f"random layout: could not place {count} probes {min_spacing} apart in the region")
-    return ProbeLayout(np.array(chosen))
+        chosen[n] = p
+        n += 1
+    if n < count:
+        raise ValueError(f"random layout: could not place {count} probes {min_spacing} apart in the region "
+                         f"(placed {n})")
+    return ProbeLayout(chosen)
 
 
 def rabault151() -> ProbeLayout:

@@ -45,6 +45,31 @@ PROBE_KINDS = {
 }
 
 
+#: Bounds that keep the work of loading and running a scenario bounded (no hang, no giant allocation).
+LIMITS = {
+    "file_bytes": 256 * 1024,  # a scenario file; the shipped ones are below 2 KiB
+    "name_chars": 100,
+    "description_chars": 2000,
+    "probes": 1000,  # in all groups together (rabault151 has 151)
+    "t_end": 10000.0,  # t* of an episode
+    "time_constant": 10.0,  # t* of the jet smoothing
+    "pressure_scale": (1e-6, 1e6),
+    "random_attempts": 200_000,  # candidate points drawn by a random probe group
+}
+
+
+#: Largest ``jets.max_strength`` (fraction of Q_ref) that ran stably, per (cells per diameter, lattice
+#: velocity): constant and bang-bang jets from a developed flow for 20 t*
+#: (``benchmarks/jet_stability.py``; docs/reliability.md). The next strength tried diverged within 1.5 t*.
+MAX_STABLE_JET_STRENGTH = {(10, 0.05): 0.25, (20, 0.03): 0.2, (40, 0.03): 0.15}
+
+
+def stable_jet_limit(config: SolverConfig) -> float:
+    """The largest stable jet strength measured for ``config``'s grid; the smallest measured one elsewhere."""
+    key = (config.cells_per_diameter, config.lattice_velocity)
+    return MAX_STABLE_JET_STRENGTH.get(key, min(MAX_STABLE_JET_STRENGTH.values()))
+
+
 class ScenarioError(ValueError):
     """A scenario file or override is invalid; the message names the file and the field."""
 
@@ -206,8 +231,16 @@ def load_scenario(name_or_path="cylinder11", **overrides) -> Scenario:
     if not path.exists():
         raise ScenarioError(f"scenario {name_or_path!r} not found; shipped scenarios: "
                             f"{', '.join(available_scenarios())}, or give a path to a .toml file")
+    size = path.stat().st_size
+    if size > LIMITS["file_bytes"]:
+        raise ScenarioError(f"{path}: {size} bytes; allowed: a scenario file of at most {LIMITS['file_bytes']} bytes")
     try:
-        data = tomllib.loads(path.read_text())
+        text = path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start}); allowed: a TOML file "
+                            "in UTF-8") from exc
+    try:
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{path}: not valid TOML ({exc})") from exc
     return scenario_from_dict(data, source=str(path), overrides=overrides)
@@ -231,15 +264,20 @@ def scenario_from_dict(data: dict, source: str = "<inline>", overrides: dict | N
     if unknown:
         raise ScenarioError(f"{source}: unknown top-level key(s) {unknown}; allowed: {sorted(top)}")
     name = data.get("name", Path(source).stem)
-    if not isinstance(name, str) or not name:
-        raise ScenarioError(f"{source}: name: got {name!r}; allowed: a non-empty string")
+    if not isinstance(name, str) or not 0 < len(name) <= LIMITS["name_chars"]:
+        raise ScenarioError(f"{source}: name: got {_short(name)}; allowed: a non-empty string of at most "
+                            f"{LIMITS['name_chars']} characters")
+    description = data.get("description", "")
+    if not isinstance(description, str) or len(description) > LIMITS["description_chars"]:
+        raise ScenarioError(f"{source}: description: got {_short(description)}; allowed: a string of at most "
+                            f"{LIMITS['description_chars']} characters")
     sections = {}
     for sec, cls in SECTIONS.items():
         table = data.get(sec, {})
         if not isinstance(table, dict):
             raise ScenarioError(f"{source}: [{sec}] must be a table, got {type(table).__name__}")
         sections[sec] = _build(cls, table, f"{source}: [{sec}]")
-    scenario = Scenario(name=name, description=str(data.get("description", "")), source=source, **sections)
+    scenario = Scenario(name=name, description=description, source=source, **sections)
     _validate(scenario)
     return scenario
 
@@ -283,8 +321,14 @@ def _coerce(value, hint, where):
     return value  # pragma: no cover
 
 
+def _short(value, limit: int = 60) -> str:
+    """``repr(value)``, cut to ``limit`` characters (a 1 MB string must not become a 1 MB message)."""
+    text = repr(value)
+    return text if len(text) <= limit else f"{text[:limit]}... ({len(text)} characters)"
+
+
 def _err(sc: Scenario, field_name: str, got, allowed: str):
-    raise ScenarioError(f"{sc.source}: {field_name}: got {got!r}; allowed: {allowed}")
+    raise ScenarioError(f"{sc.source}: {field_name}: got {_short(got)}; allowed: {allowed}")
 
 
 def _validate(sc: Scenario) -> None:
@@ -295,22 +339,31 @@ def _validate(sc: Scenario) -> None:
         section = "jets" if field_name.startswith("jet_") else "flow"
         raise ScenarioError(f"{sc.source}: [{section}] {exc}") from exc
     j, e, r, o, g = sc.jets, sc.episode, sc.reward, sc.observation, sc.graph
-    if not 0.0 <= j.max_strength <= 0.5:
-        _err(sc, "jets.max_strength", j.max_strength, "a fraction of Q_ref in [0, 0.5] (paper: 0.067)")
+    if not j.time_constant <= LIMITS["time_constant"]:
+        _err(sc, "jets.time_constant", j.time_constant, f"a number of t* in [0, {LIMITS['time_constant']:g}]")
+    limit = stable_jet_limit(config)
+    if not 0.0 <= j.max_strength <= limit:
+        measured = (config.cells_per_diameter, config.lattice_velocity) in MAX_STABLE_JET_STRENGTH
+        _err(sc, "jets.max_strength", j.max_strength, f"a fraction of Q_ref in [0, {limit:g}], the largest that ran "
+             f"stably {'on this grid' if measured else 'on any measured grid'} (benchmarks/jet_stability.py; "
+             "paper: 0.067)")
     if sc.flow.symmetric and j.max_strength != 0.0:
         _err(sc, "jets.max_strength", j.max_strength, "0 when flow.symmetric = true (the half domain holds one jet)")
     if e.control_interval <= 0 or e.control_interval < config.dt:
         _err(sc, "episode.control_interval", e.control_interval, f"a number >= the solver step {config.dt:g}")
-    if not e.t_end >= e.control_interval:
-        _err(sc, "episode.t_end", e.t_end, f"a number >= control_interval ({e.control_interval})")
+    if not e.control_interval <= e.t_end <= LIMITS["t_end"]:
+        _err(sc, "episode.t_end", e.t_end, f"a number in [control_interval ({e.control_interval:g}), "
+             f"{LIMITS['t_end']:g}] t*")
     phases = e.start_phases
     if not phases or any(not isinstance(p, int) or isinstance(p, bool) or not 0 <= p < 8 for p in phases):
         _err(sc, "episode.start_phases", list(phases), "a non-empty list of integers in 0..7")
     for key, v in (("bank.warmup", sc.bank.warmup), ("bank.stats_window", sc.bank.stats_window),
-                   ("bank.symmetric_time", sc.bank.symmetric_time), ("reward.ema_time", r.ema_time),
-                   ("observation.pressure_scale", o.pressure_scale)):
-        if not v > 0:
-            _err(sc, key, v, "a positive number")
+                   ("bank.symmetric_time", sc.bank.symmetric_time), ("reward.ema_time", r.ema_time)):
+        if not 0 < v <= LIMITS["t_end"]:
+            _err(sc, key, v, f"a positive number of t*, at most {LIMITS['t_end']:g}")
+    lo, hi = LIMITS["pressure_scale"]
+    if not lo <= o.pressure_scale <= hi:
+        _err(sc, "observation.pressure_scale", o.pressure_scale, f"a number in [{lo:g}, {hi:g}]")
     if r.kind not in ("relative_drag", "rabault"):
         _err(sc, "reward.kind", r.kind, '"relative_drag" or "rabault"')
     if not 0 <= r.alpha <= 10:
@@ -352,10 +405,10 @@ def _validate_probes(sc: Scenario, config: SolverConfig) -> None:
             if key in group:
                 v = group[key]
                 ok = isinstance(v, list) if typ is list else (
-                    isinstance(v, (int, float)) and not isinstance(v, bool) if typ is float else
-                    isinstance(v, int) and not isinstance(v, bool))
+                    _finite(v) if typ is float else isinstance(v, int) and not isinstance(v, bool))
                 if not ok:
-                    _err(sc, f"{where}.{key}", v, {list: "an array", float: "a number", int: "an integer"}[typ])
+                    _err(sc, f"{where}.{key}", v, {list: "an array", float: "a finite number", int: "an integer"}[typ])
+        _check_group_size(sc, where, kind, group)
         try:
             part = _probe_group(group)
         except (ValueError, TypeError) as exc:
@@ -363,6 +416,8 @@ def _validate_probes(sc: Scenario, config: SolverConfig) -> None:
         if part.num_probes == 0:
             _err(sc, where, group, "a group with at least one probe")
     layout = sc.layout()
+    if layout.num_probes > LIMITS["probes"]:
+        _err(sc, "probes.groups", f"{layout.num_probes} probes", f"at most {LIMITS['probes']} probes in all")
     pos = layout.flow_aligned()
     # Absolute positions: cylinder centre 2 D from the inlet, cylinder_offset below the centreline.
     h = config.height / 2 if config.symmetric else config.height
@@ -393,6 +448,53 @@ def _validate_probes(sc: Scenario, config: SolverConfig) -> None:
         _err(sc, "graph", "no edges", "a graph with at least one edge")
     if not graph.is_connected():
         _err(sc, "graph", "a disconnected graph", "a connected graph (raise graph.k or graph.radius, add edges)")
+
+
+def _finite(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _check_group_size(sc: Scenario, where: str, kind: str, group: dict) -> None:
+    """Shapes and sizes of a probe group, checked before the group is built (bounded work)."""
+    cap = LIMITS["probes"]
+
+    def numbers(key, v, length=None):
+        if not all(_finite(x) for x in v) or (length is not None and len(v) != length):
+            _err(sc, f"{where}.{key}", v, f"an array of {length or 'finite'} finite numbers" if length
+                 else "an array of finite numbers")
+
+    if kind == "points":
+        coords = group["coords"]
+        if len(coords) > cap:
+            _err(sc, f"{where}.coords", f"{len(coords)} points", f"at most {cap} points")
+        for k, c in enumerate(coords):
+            if not isinstance(c, list) or len(c) != 2 or not all(_finite(x) for x in c):
+                _err(sc, f"{where}.coords[{k}]", c, "a pair [x, y] of finite numbers (D, relative to the cylinder)")
+    elif kind == "grid":
+        numbers("x", group["x"])
+        numbers("y", group["y"])
+        if len(group["x"]) * len(group["y"]) > cap:
+            _err(sc, where, f"{len(group['x'])} x {len(group['y'])} probes", f"at most {cap} probes")
+    elif kind in ("ring", "random"):
+        if not 1 <= group["count"] <= cap:
+            _err(sc, f"{where}.count", group["count"], f"an integer in [1, {cap}]")
+        if kind == "ring" and not group["radius"] > 0:
+            _err(sc, f"{where}.radius", group["radius"], "a positive number (D)")
+    if kind == "random":
+        for key in ("x_range", "y_range"):
+            if key in group:
+                numbers(key, group[key], 2)
+                if not group[key][0] < group[key][1]:
+                    _err(sc, f"{where}.{key}", group[key], "[low, high] with low < high")
+        for key in ("min_radius", "min_spacing"):
+            if key in group and not group[key] >= 0:
+                _err(sc, f"{where}.{key}", group[key], "a number >= 0 (D)")
+        (x0, x1), (y0, y1) = group.get("x_range", (0.6, 4.0)), group.get("y_range", (-1.5, 1.5))
+        spacing = group.get("min_spacing", 0.15)
+        # disks of diameter min_spacing around the probes cannot cover more than the box grown by min_spacing
+        if group["count"] * math.pi * spacing**2 / 4 > (x1 - x0 + spacing) * (y1 - y0 + spacing):
+            _err(sc, where, f"{group['count']} probes {spacing:g} apart in a {x1 - x0:g} x {y1 - y0:g} box",
+                 "a count whose probes fit the box at that spacing")
 
 
 def _xy(p) -> str:

@@ -16,6 +16,7 @@ import torch
 from .accuracy import misses
 from .solver import CylinderFlow, FlowState, SolverConfig
 from .solver.bank import BankSettings, StartBank, generate
+from .solver.flow import diverged_stage
 from .solver.lattice import momentum
 from .statistics import high_frequency_rms, oscillation_amplitude, strouhal
 
@@ -176,9 +177,10 @@ def validate(resolution: int, t_end: float = 70.0, window: float = 20.0, device=
     bank = generate(config, settings, device=device, progress=progress, compile=compile)
     flow = CylinderFlow(config, device=device, compile=compile)
     q_max = 0.067 * flow.geometry.q_ref
-    jet = measure_jet_flux(flow, bank.initial_state(flow, [0]), q_max)
-    if jets is not None:
-        jet.update(jet_response(flow, bank, jets, progress=progress))
+    with diverged_stage("validation"):
+        jet = measure_jet_flux(flow, bank.initial_state(flow, [0]), q_max)
+        if jets is not None:
+            jet.update(jet_response(flow, bank, jets, progress=progress))
     result = {
         "cells_per_diameter": resolution,
         "lattice_velocity": config.lattice_velocity,

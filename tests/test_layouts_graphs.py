@@ -72,9 +72,9 @@ def test_permuted_graph_relabels_edges():
 
 def test_bad_graph_arguments():
     pos = np.random.rand(5, 2)
-    with pytest.raises(ValueError, match="knn needs"):
+    with pytest.raises(ValueError, match=r"k: got .*allowed: an integer with 1 <= k"):
         build_graph(pos, "knn", k=5)
     with pytest.raises(ValueError, match="allowed: edges, knn, radius, delaunay"):
         build_graph(pos, "full")
-    with pytest.raises(ValueError, match="edge list refers to probe 7"):
+    with pytest.raises(ValueError, match="edges: refers to probe 7"):
         build_graph(pos, "edges", edges=[[0, 7]])

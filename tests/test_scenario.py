@@ -56,7 +56,7 @@ MISTAKES = [
     ("[graph]\nconnectivity = \"full\"\n", "graph.connectivity"),
     ("[graph]\nconnectivity = \"radius\"\nradius = 0.1\n", "graph"),
     ("[graph]\nconnectivity = \"edges\"\nedges = [[0, 1], [2, 3]]\n", "disconnected"),
-    ("[graph]\nconnectivity = \"edges\"\nedges = [[0, 42]]\n", "edge list refers to probe 42"),
+    ("[graph]\nconnectivity = \"edges\"\nedges = [[0, 42]]\n", "edges: refers to probe 42"),
     ("[[probes.groups]]\nkind = \"points\"\ncoords = [[0.1, 0.1]]\n", "outside the cylinder"),
     ("[[probes.groups]]\nkind = \"points\"\ncoords = [[1.0, 3.0]]\n", "inside the channel"),
     ("[[probes.groups]]\nkind = \"points\"\ncoords = [[0.75, 1.0]]\n", "distinct positions"),
@@ -88,3 +88,16 @@ def test_relative_path_resolution_and_resolved_config_round_trip(tmp_path):
     sc = load_scenario(str(path))
     assert Path(sc.source) == path
     assert sc.to_dict()["probes"]["groups"][0]["kind"] == "grid"
+
+
+def test_jet_strengths_that_diverge_on_the_grid_are_refused_at_load():
+    """0.3-0.5 Q_ref passed validation and diverged within 1-3 actions at 10 cells/D."""
+    from afc_graph.scenario import MAX_STABLE_JET_STRENGTH
+
+    limit = MAX_STABLE_JET_STRENGTH[(10, 0.05)]
+    assert load_scenario("cylinder11", jets={"max_strength": limit}).jets.max_strength == limit
+    with pytest.raises(ScenarioError, match=r"jets.max_strength: got 0.3; allowed: .*\[0, 0.25\], the largest that "
+                                            r"ran stably on this grid"):
+        load_scenario("cylinder11", jets={"max_strength": 0.3})
+    with pytest.raises(ScenarioError, match="on any measured grid"):
+        load_scenario("cylinder11", jets={"max_strength": 0.3}, flow={"cells_per_diameter": 12})

@@ -23,6 +23,7 @@ from ..rewards import DragLiftReward
 from ..scenario import Scenario, load_scenario
 from ..solver import CylinderFlow
 from ..solver.bank import BankSettings, load_or_generate
+from ..solver.flow import diverged_stage
 
 
 class CylinderEnv:
@@ -126,7 +127,8 @@ class CylinderEnv:
     def step(self, actions: torch.Tensor):
         """Apply one control interval. Returns ``obs, reward, terminated, truncated, info``."""
         command = self.jet_command(actions)
-        self.state, record = self.flow.advance(self.state, command, self.steps_per_action)
+        with diverged_stage("rollout"):
+            self.state, record = self.flow.advance(self.state, command, self.steps_per_action)
         reward = self.reward_fn.update(record.drag, record.lift)
         self.action_count += 1
         truncated = self.action_count >= self.max_actions

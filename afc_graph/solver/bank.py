@@ -35,7 +35,7 @@ from ..statistics import summarize
 from .atomic import atomic_torch_save
 from .cache import CACHE_ENV, default_cache_dir  # noqa: F401  (CACHE_ENV: part of this module's API)
 from .config import SolverConfig
-from .flow import CylinderFlow, FlowState
+from .flow import CylinderFlow, FlowState, diverged_stage
 from .geometry import build_geometry
 
 FORMAT_VERSION = 3  # 2: states hold post-collision populations; 3: the checksum covers every field
@@ -141,6 +141,11 @@ def generate(config: SolverConfig, settings: BankSettings | None = None, device=
     settings = settings or BankSettings()
     if not config.cylinder:
         raise ValueError("bank generation needs a cylinder: SolverConfig.cylinder must be true")
+    with diverged_stage("bank generation"):
+        return _generate(config, settings, device, progress, compile)
+
+
+def _generate(config: SolverConfig, settings: BankSettings, device, progress, compile) -> StartBank:
     if config.symmetric:
         return _steady_bank(config, settings, device, progress, compile)
     flow = CylinderFlow(config, device=device, compile=compile)
@@ -331,5 +336,11 @@ def load_or_generate(config: SolverConfig, settings: BankSettings | None = None,
     if path.exists():
         return load(path, config)
     bank = generate(config, settings, device=device, progress=progress, compile=compile)
-    save(bank, path)
+    try:
+        save(bank, path)
+    except OSError as exc:  # a read-only or full cache: the bank just made is still good for this run
+        import warnings
+
+        warnings.warn(f"could not cache the start-state bank at {path} ({exc.strerror or exc}); using it "
+                      f"uncached (set ${CACHE_ENV} to a writable directory to keep it)", RuntimeWarning, stacklevel=2)
     return bank

@@ -106,8 +106,6 @@ class SolverConfig:
                self.reynolds)
         _check(_real(self.lattice_velocity) and 0.0 < self.lattice_velocity <= 0.15,
                "lattice_velocity", "a number in (0, 0.15] (Mach number below 0.26)", self.lattice_velocity)
-        _check(_real(self.length) and self.length >= self.cylinder_x + 4.0 + self.sponge_length,
-               "length", "a number >= cylinder_x + 4 + sponge_length", self.length)
         _check(_real(self.height) and self.height > 1.5, "height", "a number > 1.5", self.height)
         _check(_real(self.cylinder_x) and self.cylinder_x >= 1.0, "cylinder_x", "a number >= 1", self.cylinder_x)
         _check(_real(self.cylinder_offset) and abs(self.cylinder_offset) <= self.height / 2 - 0.75,
@@ -122,6 +120,8 @@ class SolverConfig:
                "jet_time_constant", "a number >= 0 (0: no smoothing)", self.jet_time_constant)
         _check(_real(self.sponge_length) and self.sponge_length >= 0.0, "sponge_length", "a number >= 0",
                self.sponge_length)
+        _check(_real(self.length) and self.length >= self.cylinder_x + 4.0 + self.sponge_length,
+               "length", "a number >= cylinder_x + 4 + sponge_length", self.length)
         _check(_real(self.sponge_viscosity_factor) and self.sponge_viscosity_factor >= 1.0,
                "sponge_viscosity_factor", "a number >= 1", self.sponge_viscosity_factor)
         _check(_real(self.trt_magic) and 0.0 < self.trt_magic <= 1.0, "trt_magic", "a number in (0, 1]", self.trt_magic)

@@ -16,6 +16,7 @@ Example::
 
 from __future__ import annotations
 
+import contextlib
 import math
 from dataclasses import dataclass, replace
 
@@ -40,14 +41,41 @@ class SimulationDiverged(RuntimeError):
 
     Attributes:
         flow_index: index of the first offending flow in the batch.
-        time: its simulated time (t*).
+        time: its simulated time (t*) at the first solver step whose state is out of range.
+        step: that solver step (counted like ``FlowState.step``).
         quantity: what was out of range (``"density"``, ``"velocity"``, ``"force"``).
         value: the offending value.
+        stage: what was running (``"solver"``; callers name theirs: ``"bank generation"``, ``"rollout"``,
+            ``"validation"``, see :func:`diverged_stage`).
     """
 
-    def __init__(self, flow_index: int, time: float, quantity: str, value: float, allowed: str):
+    def __init__(self, flow_index: int, time: float, quantity: str, value: float, allowed: str,
+                 step: int | None = None, stage: str = "solver"):
         self.flow_index, self.time, self.quantity, self.value = flow_index, time, quantity, value
-        super().__init__(f"flow {flow_index} diverged at t* = {time:.4f}: {quantity} = {value:.6g} (allowed {allowed})")
+        self.allowed, self.step, self.stage = allowed, step, stage
+        at = f" (solver step {step})" if step is not None else ""
+        super().__init__(f"{stage}: flow {flow_index} diverged at t* = {time:.4f}{at}: {quantity} = {value:.6g} "
+                         f"(allowed {allowed})")
+
+    def __reduce__(self):  # picklable across processes, with every attribute
+        return (SimulationDiverged, (self.flow_index, self.time, self.quantity, self.value, self.allowed, self.step,
+                                     self.stage))
+
+    def in_stage(self, stage: str) -> "SimulationDiverged":
+        """The same divergence, reported as happening during ``stage``."""
+        return SimulationDiverged(self.flow_index, self.time, self.quantity, self.value, self.allowed, self.step,
+                                  stage)
+
+
+@contextlib.contextmanager
+def diverged_stage(stage: str):
+    """Report any :class:`SimulationDiverged` raised inside the block as happening during ``stage``."""
+    try:
+        yield
+    except SimulationDiverged as exc:
+        if exc.stage != "solver":
+            raise
+        raise exc.in_stage(stage) from None
 
 
 @dataclass(frozen=True)
@@ -154,8 +182,29 @@ class CylinderFlow:
             forces[..., 1] = 0.0
         new = FlowState(f, q, state.step + n_steps)
         if check:
-            self.check(new, forces)
+            try:
+                self.check(new, forces)
+            except SimulationDiverged as exc:
+                raise self._first_bad_step(state, command, n_steps, exc) from None
         return new, StepRecord(forces[..., 0], forces[..., 1], strength)
+
+    def _first_bad_step(self, state: FlowState, command, n_steps: int, found: SimulationDiverged):
+        """The divergence located to the first solver step whose state is out of range.
+
+        The state is checked only at the end of a call (a check costs about one step); on failure the
+        call is replayed from its start one step at a time (the step is deterministic), checking each,
+        which costs about twice the call once. An out-of-range density can come back into range, so
+        nothing cheaper (a bisection) finds the first step reliably.
+        """
+        for _ in range(n_steps):
+            state, rec = self.advance(state, command, 1, check=False)
+            try:
+                self.check(state, torch.stack([rec.drag, rec.lift], dim=-1))
+            except SimulationDiverged as exc:
+                step = int(state.step[exc.flow_index])
+                return SimulationDiverged(exc.flow_index, step * self.config.dt, exc.quantity, exc.value,
+                                          exc.allowed, step)
+        return found  # pragma: no cover - the replay is deterministic
 
     def check(self, state: FlowState, forces: torch.Tensor | None = None) -> None:
         """Raise :class:`SimulationDiverged` if any flow is non-finite or out of range."""

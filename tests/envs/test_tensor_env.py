@@ -55,9 +55,9 @@ def test_uncontrolled_reward_is_near_zero_and_divergence_is_not_a_reward(env):
     f = env.state.populations.clone()
     f[2, :, 40, 20] = float("nan")
     env.state = FlowState(f, env.state.jet_strength, env.state.step)
-    with pytest.raises(SimulationDiverged) as info:
+    with pytest.raises(SimulationDiverged, match="^rollout: flow 2 diverged") as info:
         env.step(torch.zeros(3))
-    assert info.value.flow_index == 2
+    assert info.value.flow_index == 2 and info.value.stage == "rollout"
 
 
 def test_graph_form(env):

@@ -106,3 +106,44 @@ def test_generate_cache_and_reload(tmp_path):
     _, rec = flow.advance(bank.initial_state(flow, [2, 6]), torch.zeros(2), 1)
     mean_cl = bank.uncontrolled["mean_cl"]
     assert (rec.lift[0, 0] - mean_cl) * (rec.lift[1, 0] - mean_cl) < 0
+
+
+def test_a_read_only_cache_keeps_the_generated_bank_and_says_so(tmp_path, monkeypatch):
+    cfg = SolverConfig(cells_per_diameter=6)
+    monkeypatch.setattr(bank_mod, "generate", lambda *a, **k: _small_bank(cfg))
+
+    def read_only(*args, **kwargs):
+        raise PermissionError(13, "Permission denied")
+
+    monkeypatch.setattr(bank_mod, "atomic_torch_save", read_only)
+    with pytest.warns(RuntimeWarning, match="could not cache the start-state bank .*Permission denied"):
+        bank = bank_mod.load_or_generate(cfg, cache_dir=tmp_path)
+    assert bank.states.shape[0] == 3
+
+
+def test_temporaries_left_by_a_killed_writer_are_removed(tmp_path):
+    import os
+
+    from afc_graph.solver import atomic
+
+    target = tmp_path / "b.pt"
+    stale, fresh = tmp_path / "b.ptabc123.tmp", tmp_path / "b.ptdef456.tmp"
+    for f in (stale, fresh):
+        f.write_bytes(b"half a file")
+    old = os.path.getmtime(stale) - 2 * atomic.STALE_AFTER_S
+    os.utime(stale, (old, old))
+    bank_mod.save(_small_bank(SolverConfig(cells_per_diameter=6)), target)
+    assert not stale.exists() and fresh.exists()  # a fresh one may belong to a writer still running
+
+
+def test_a_blow_up_during_bank_generation_is_reported_as_such(monkeypatch):
+    from afc_graph.solver import SimulationDiverged
+
+    def blow_up(self, state, command, n_steps, check=True):
+        raise SimulationDiverged(0, 12.5, "density", float("nan"), "[0.7, 1.3]", step=4167)
+
+    monkeypatch.setattr(CylinderFlow, "advance", blow_up)
+    with pytest.raises(SimulationDiverged, match=r"^bank generation: flow 0 diverged at t\* = 12.5000 \(solver step "
+                                                 r"4167\): density = nan") as info:
+        bank_mod.generate(SolverConfig(cells_per_diameter=6))
+    assert info.value.stage == "bank generation" and info.value.step == 4167

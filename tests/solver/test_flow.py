@@ -124,12 +124,33 @@ def test_divergence_is_reported_with_flow_index_time_and_quantity():
         flow.advance(bad, torch.zeros(3), 2)
     assert info.value.flow_index == 1
     assert info.value.quantity == "density"
-    assert info.value.time == pytest.approx(402 * flow.config.dt)
+    assert info.value.time == pytest.approx(401 * flow.config.dt)  # the NaN spreads in the first step
+    assert info.value.step == 401
     # An out-of-range (but finite) state is caught too.
     f = state.populations.clone()
     f[2, 1, 50, 10] += 5.0
     with pytest.raises(SimulationDiverged, match="flow 2"):
         flow.check(FlowState(f, state.jet_strength, state.step))
+
+
+def test_divergence_is_located_to_its_first_solver_step_within_a_long_call():
+    """The state was checked only at the end of a call: the reported time could be 1000 steps late."""
+    flow = CylinderFlow(SolverConfig(cells_per_diameter=8, lattice_velocity=0.1), compile="native")
+    start = flow.initial_state(2)
+    command = torch.tensor([0.0, 0.3])  # far beyond the jets' range: flow 1 blows up after a few hundred steps
+    state, first = start, None
+    for k in range(1, 1000):
+        state, _ = flow.advance(state, command, 1, check=False)
+        try:
+            flow.check(state)
+        except SimulationDiverged:
+            first = k
+            break
+    assert first is not None and first > 50
+    with pytest.raises(SimulationDiverged) as info:
+        flow.advance(start, command, 1000)
+    assert (info.value.flow_index, info.value.step) == (1, first)
+    assert info.value.time == pytest.approx(first * flow.config.dt) and info.value.stage == "solver"
 
 
 def test_probe_pressure_interpolates_bilinearly_and_rejects_points_in_the_cylinder():

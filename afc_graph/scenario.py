@@ -157,6 +157,14 @@ class BankSpec:
     warmup: float = 50.0
     stats_window: float = 20.0
     symmetric_time: float = 40.0
+    n_phases: int = 8
+
+    def settings(self):
+        """The :class:`~afc_graph.solver.bank.BankSettings` these fields describe."""
+        from .solver.bank import BankSettings
+
+        return BankSettings(warmup=self.warmup, stats_window=self.stats_window, symmetric_time=self.symmetric_time,
+                            n_phases=self.n_phases)
 
 
 SECTIONS = {"flow": FlowSpec, "jets": JetSpec, "episode": EpisodeSpec, "probes": ProbeSpec, "graph": GraphSpec,
@@ -354,9 +362,13 @@ def _validate(sc: Scenario) -> None:
     if not e.control_interval <= e.t_end <= LIMITS["t_end"]:
         _err(sc, "episode.t_end", e.t_end, f"a number in [control_interval ({e.control_interval:g}), "
              f"{LIMITS['t_end']:g}] t*")
+    n_phases = sc.bank.n_phases
+    if not 1 <= n_phases <= 64:
+        _err(sc, "bank.n_phases", n_phases, "an integer in [1, 64]")
     phases = e.start_phases
-    if not phases or any(not isinstance(p, int) or isinstance(p, bool) or not 0 <= p < 8 for p in phases):
-        _err(sc, "episode.start_phases", list(phases), "a non-empty list of integers in 0..7")
+    if not phases or any(not isinstance(p, int) or isinstance(p, bool) or not 0 <= p < n_phases for p in phases):
+        _err(sc, "episode.start_phases", list(phases), f"a non-empty list of bank phases, integers in "
+             f"0..{n_phases - 1} (bank.n_phases = {n_phases})")
     for key, v in (("bank.warmup", sc.bank.warmup), ("bank.stats_window", sc.bank.stats_window),
                    ("bank.symmetric_time", sc.bank.symmetric_time), ("reward.ema_time", r.ema_time)):
         if not 0 < v <= LIMITS["t_end"]:

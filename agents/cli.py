@@ -66,22 +66,23 @@ def _cmd_invariance(args) -> int:
             return to_env_action(torch.sigmoid(actor(obs, edge_index)))
 
         kw = {"t_end": args.t_end, "cache_dir": args.cache_dir, "device": args.device}
+        phases = scenario.bank.n_phases  # seeds cycle through the bank's start phases
         for seed in range(args.seeds):
             if args.transform == "permute":
-                rep = invariance.check_permutation(policy, scenario, seed=seed, phase=seed % 8, **kw)
+                rep = invariance.check_permutation(policy, scenario, seed=seed, phase=seed % phases, **kw)
             elif args.transform == "reflect":
                 centred = load_scenario(args.reflect_scenario, **{"flow": {"cells_per_diameter":
                                                                           scenario.flow.cells_per_diameter}})
-                rep = invariance.check_reflection(policy, centred, phase=seed % 8, **kw)
+                rep = invariance.check_reflection(policy, centred, phase=seed % phases, **kw)
             elif args.transform == "rotate":
-                rep = invariance.check_rotation(policy, scenario, angle_deg=args.angle, phase=seed % 8, **kw)
+                rep = invariance.check_rotation(policy, scenario, angle_deg=args.angle, phase=seed % phases, **kw)
             else:
                 if cfg.policy == "mlp":
                     raise ValueError("invariance --transform layout=...: an MLP cannot take another probe layout "
                                      "(its input size is fixed); use a GCN checkpoint")
                 target = load_scenario(args.transform.split("=", 1)[1],
                                        flow={"cells_per_diameter": scenario.flow.cells_per_diameter})
-                rep = invariance.layout_transfer(policy, scenario, target, phase=seed % 8, **kw)
+                rep = invariance.layout_transfer(policy, scenario, target, phase=seed % phases, **kw)
             reports.append((f"{cfg.policy.upper()} seed {seed}", rep, checkpoint))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

@@ -101,3 +101,12 @@ def test_jet_strengths_that_diverge_on_the_grid_are_refused_at_load():
         load_scenario("cylinder11", jets={"max_strength": 0.3})
     with pytest.raises(ScenarioError, match="on any measured grid"):
         load_scenario("cylinder11", jets={"max_strength": 0.3}, flow={"cells_per_diameter": 12})
+
+
+def test_start_phases_follow_the_bank_phase_count():
+    sc = load_scenario("cylinder11", bank={"n_phases": 12}, episode={"start_phases": [0, 11]})
+    assert sc.bank.settings().n_phases == 12
+    with pytest.raises(ScenarioError, match=r"episode.start_phases: got \[0, 8\]; allowed: .*0..7"):
+        load_scenario("cylinder11", episode={"start_phases": [0, 8]})
+    with pytest.raises(ScenarioError, match=r"bank.n_phases: got 0; allowed: an integer in \[1, 64\]"):
+        load_scenario("cylinder11", bank={"n_phases": 0})

@@ -22,7 +22,7 @@ from ..layouts import ProbeLayout
 from ..rewards import DragLiftReward
 from ..scenario import Scenario, load_scenario
 from ..solver import CylinderFlow
-from ..solver.bank import BankSettings, load_or_generate
+from ..solver.bank import load_or_generate
 from ..solver.flow import diverged_stage
 
 
@@ -57,10 +57,7 @@ class CylinderEnv:
         self.cache_dir = cache_dir
         self.flow = CylinderFlow(config, device=device, dtype=dtype, compile=compile)
         self.device, self.dtype = self.flow.device, dtype
-        b = sc.bank
-        self.bank = load_or_generate(config, BankSettings(warmup=b.warmup, stats_window=b.stats_window,
-                                                          symmetric_time=b.symmetric_time), cache_dir=cache_dir,
-                                      compile=compile)
+        self.bank = load_or_generate(config, sc.bank.settings(), cache_dir=cache_dir, compile=compile)
         self.layout = layout if layout is not None else sc.layout()
         self.probe_graph = graph if graph is not None else sc.probe_graph(self.layout)
         if self.probe_graph.num_nodes != self.layout.num_probes:

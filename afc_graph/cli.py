@@ -55,15 +55,19 @@ def _cmd_validate(args) -> int:
 
 
 def _cmd_bank(args) -> int:
-    from .solver import SolverConfig
+    from .scenario import load_scenario
     from .solver import bank as bank_mod
 
-    config = SolverConfig(cells_per_diameter=args.resolution)
-    path = bank_mod.bank_path(config, cache_dir=args.cache_dir)
-    bank = bank_mod.load_or_generate(config, cache_dir=args.cache_dir, device=args.device,
+    # The bank an env of the scenario uses: its solver configuration and bank settings, one source for both.
+    flow = {} if args.resolution is None else {"cells_per_diameter": args.resolution}
+    scenario = load_scenario(args.scenario, flow=flow)
+    config, settings = scenario.solver_config(), scenario.bank.settings()
+    path = bank_mod.bank_path(config, settings, cache_dir=args.cache_dir)
+    bank = bank_mod.load_or_generate(config, settings, cache_dir=args.cache_dir, device=args.device,
                                      progress=None if args.quiet else _progress, compile=args.compile)
-    print(json.dumps({"path": str(path), "n_phases": bank.n_phases, "symmetric_cd": bank.symmetric_cd,
-                      **bank.uncontrolled}))
+    print(json.dumps({"path": str(path), "scenario": scenario.name, "cells_per_diameter": config.cells_per_diameter,
+                      "lattice_velocity": config.lattice_velocity, "n_phases": bank.n_phases,
+                      "symmetric_cd": bank.symmetric_cd, **bank.uncontrolled}))
     return 0
 
 
@@ -92,8 +96,11 @@ def add_solver_commands(sub) -> None:
     common_flags(v)
     v.set_defaults(func=_cmd_validate)
 
-    b = sub.add_parser("bank", help="generate (or load) the cached start-state bank for a resolution")
-    b.add_argument("--resolution", type=int, default=DEFAULT_CELLS_PER_DIAMETER)
+    b = sub.add_parser("bank", help="generate (or load) the cached start-state bank of a scenario",
+                       description="Generate (or load) the start-state bank that an env of --scenario uses (its "
+                                   "solver configuration and [bank] settings); print its path and statistics.")
+    b.add_argument("--scenario", default="cylinder11", help="scenario name or .toml path (default cylinder11)")
+    b.add_argument("--resolution", type=int, default=None, help="cells per diameter instead of the scenario's")
     common_flags(b)
     b.set_defaults(func=_cmd_bank)
 

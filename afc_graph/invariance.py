@@ -128,7 +128,10 @@ def check_reflection(policy, scenario="cylinder11_centred", t_end: float = 20.0,
     env.reset_at([0], [phase])
     other.state = env.flow.mirror(env.state)
     other.action_count[:] = 0
-    flip = torch.tensor([1.0, 1.0, -1.0], dtype=env.dtype)[: env.num_features] if env.num_features == 3 else None
+    flip = None
+    if "position" in sc.observation.features:  # reflection negates y*, the second position column
+        flip = torch.ones(env.num_features, dtype=env.dtype)
+        flip[env.feature_index("position").start + 1] = -1.0
 
     def obs_relation(o):
         return o * flip if flip is not None else o

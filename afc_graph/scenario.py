@@ -134,6 +134,23 @@ class ObservationSpec:
     pressure_reference: str = "outlet"
     pressure_scale: float = 1.0
 
+    def columns(self) -> dict:
+        """The node-feature columns of each feature, ``{name: slice}``, in the order of ``features``."""
+        return feature_columns(self.features)
+
+
+#: Columns each node feature takes: the pressure Δp, the flow-aligned position (x*, y*).
+FEATURE_WIDTHS = {"pressure": 1, "position": 2}
+
+
+def feature_columns(features) -> dict:
+    """``{name: slice}`` of the node-feature columns for ``features`` listed in this order."""
+    out, start = {}, 0
+    for name in features:
+        out[name] = slice(start, start + FEATURE_WIDTHS[name])
+        start += FEATURE_WIDTHS[name]
+    return out
+
 
 @dataclass(frozen=True)
 class RewardSpec:
@@ -386,7 +403,7 @@ def _validate(sc: Scenario) -> None:
             _err(sc, f"reward.{key}", v, '"bank" or a drag coefficient in (0, 20)')
     if isinstance(r.cd_uncontrolled, float) and isinstance(r.cd_min, float) and r.cd_min >= r.cd_uncontrolled:
         _err(sc, "reward.cd_min", r.cd_min, f"a value below reward.cd_uncontrolled ({r.cd_uncontrolled})")
-    allowed_features = ("pressure", "position")
+    allowed_features = tuple(FEATURE_WIDTHS)
     if not o.features or any(f not in allowed_features for f in o.features) or len(set(o.features)) != len(o.features):
         _err(sc, "observation.features", list(o.features), f"a list of distinct names from {list(allowed_features)}")
     if o.pressure_reference not in ("outlet", "uncontrolled_mean"):

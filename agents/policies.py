@@ -28,14 +28,20 @@ import torch
 from torch import nn
 from torch_geometric.nn import GCNConv
 
+from afc_graph.scenario import feature_columns
+
 ACTION_STD = 0.02
+#: The node features policies are built for unless told otherwise (the scenarios' default order).
+DEFAULT_FEATURES = ("pressure", "position")
 
 
 class _Normaliser(nn.Module):
-    """Shared standardisation of the pressure feature (feature 0); positions pass unchanged."""
+    """Shared standardisation of the pressure feature (found by name in ``features``); the rest passes unchanged."""
 
-    def __init__(self):
+    def __init__(self, features=DEFAULT_FEATURES):
         super().__init__()
+        columns = feature_columns(features)
+        self.pressure = columns["pressure"].start if "pressure" in columns else None
         self.register_buffer("pressure_mean", torch.zeros(()))
         self.register_buffer("pressure_std", torch.ones(()))
 
@@ -44,8 +50,11 @@ class _Normaliser(nn.Module):
         self.pressure_std.fill_(max(float(std), 1e-6))
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        p = (x[..., :1] - self.pressure_mean) / self.pressure_std
-        return torch.cat([p, x[..., 1:]], dim=-1)
+        c = self.pressure
+        if c is None:
+            return x
+        p = (x[..., c:c + 1] - self.pressure_mean) / self.pressure_std
+        return torch.cat([x[..., :c], p, x[..., c + 1:]], dim=-1)
 
 
 def batched_edge_index(edge_index: torch.Tensor, batch: int, num_nodes: int) -> torch.Tensor:
@@ -66,9 +75,9 @@ class GCNPolicy(nn.Module):
 
     uses_graph = True
 
-    def __init__(self, in_features: int = 3, hidden: int = 256, embed: int = 16):
+    def __init__(self, in_features: int = 3, hidden: int = 256, embed: int = 16, features=DEFAULT_FEATURES):
         super().__init__()
-        self.normaliser = _Normaliser()
+        self.normaliser = _Normaliser(features)
         self.encode = nn.Linear(in_features, embed)
         self.conv1 = GCNConv(embed, hidden, cached=False)
         self.conv2 = GCNConv(hidden, hidden, cached=False)
@@ -100,8 +109,18 @@ class ReflectionEquivariantGCN(GCNPolicy):
     the observations are ``R x``, so the output changes sign exactly, by construction.
     """
 
+    def __init__(self, in_features: int = 3, hidden: int = 256, embed: int = 16, features=DEFAULT_FEATURES):
+        super().__init__(in_features, hidden, embed, features)
+        columns = feature_columns(features)
+        if "position" not in columns:
+            raise ValueError("policy 'egcn': needs the position feature (it reflects y*); allowed: observation."
+                             "features with 'position'")
+        flip = torch.ones(in_features)
+        flip[columns["position"].start + 1] = -1.0  # y*
+        self.register_buffer("flip", flip, persistent=False)
+
     def forward(self, x: torch.Tensor, edge_index: torch.Tensor) -> torch.Tensor:
-        reflected = x * torch.tensor([1.0, 1.0, -1.0], dtype=x.dtype, device=x.device)
+        reflected = x * self.flip.to(x.dtype)
         g = super().forward(torch.cat([x, reflected]), edge_index)
         return 0.5 * (g[: x.shape[0]] - g[x.shape[0]:])
 
@@ -110,22 +129,24 @@ class MLPPolicy(nn.Module):
     """Concatenated N pressures -> 256 -> 256 -> 1 (positions are implicit in the input order).
 
     Shapes:
-        x ``(B, N, F)`` (feature 0 used), edge_index ignored -> z ``(B,)``.
+        x ``(B, N, F)`` (the pressure column used), edge_index ignored -> z ``(B,)``.
     """
 
     uses_graph = False
 
-    def __init__(self, num_nodes: int = 11, hidden: int = 256):
+    def __init__(self, num_nodes: int = 11, hidden: int = 256, features=DEFAULT_FEATURES):
         super().__init__()
         self.num_nodes = num_nodes
-        self.normaliser = _Normaliser()
+        self.normaliser = _Normaliser(features)
+        if self.normaliser.pressure is None:
+            raise ValueError("policy 'mlp': needs the pressure feature; allowed: observation.features with 'pressure'")
         self.net = nn.Sequential(nn.Linear(num_nodes, hidden), nn.Tanh(), nn.Linear(hidden, hidden), nn.Tanh(),
                                  nn.Linear(hidden, 1))
 
     def forward(self, x: torch.Tensor, edge_index: torch.Tensor | None = None) -> torch.Tensor:
         if x.shape[1] != self.num_nodes:
             raise ValueError(f"MLPPolicy was built for {self.num_nodes} probes, got {x.shape[1]}")
-        return self.net(self.normaliser(x)[..., 0])[:, 0]
+        return self.net(self.normaliser(x)[..., self.normaliser.pressure])[:, 0]
 
 
 class Critic(nn.Module):
@@ -135,9 +156,10 @@ class Critic(nn.Module):
         x ``(B, N, F)`` -> value ``(B,)``.
     """
 
-    def __init__(self, num_nodes: int = 11, num_features: int = 3, hidden: int = 256, scale: float = 5.0):
+    def __init__(self, num_nodes: int = 11, num_features: int = 3, hidden: int = 256, scale: float = 5.0,
+                 features=DEFAULT_FEATURES):
         super().__init__()
-        self.normaliser = _Normaliser()
+        self.normaliser = _Normaliser(features)
         self.net = nn.Sequential(nn.Linear(num_nodes * num_features, hidden), nn.Tanh(), nn.Linear(hidden, hidden),
                                  nn.Tanh(), nn.Linear(hidden, 1), nn.Tanh())
         self.scale = nn.Parameter(torch.tensor(float(scale)))
@@ -156,12 +178,12 @@ def to_env_action(a: torch.Tensor) -> torch.Tensor:
     return 2.0 * a - 1.0
 
 
-def make_policy(kind: str, num_nodes: int, num_features: int = 3) -> nn.Module:
-    """``"gcn"``, ``"egcn"`` (reflection-equivariant GCN) or ``"mlp"``."""
+def make_policy(kind: str, num_nodes: int, num_features: int = 3, features=DEFAULT_FEATURES) -> nn.Module:
+    """``"gcn"``, ``"egcn"`` (reflection-equivariant GCN) or ``"mlp"`` for node features ``features`` (in order)."""
     if kind == "gcn":
-        return GCNPolicy(num_features)
+        return GCNPolicy(num_features, features=features)
     if kind == "egcn":
-        return ReflectionEquivariantGCN(num_features)
+        return ReflectionEquivariantGCN(num_features, features=features)
     if kind == "mlp":
-        return MLPPolicy(num_nodes)
+        return MLPPolicy(num_nodes, features=features)
     raise ValueError(f"policy: got {kind!r}; allowed: 'gcn', 'egcn', 'mlp'")

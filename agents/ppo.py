@@ -133,8 +133,9 @@ class Trainer:
         self.env = afc_graph.make_env(self.scenario, num_envs=cfg.num_envs, device=cfg.device, compile=cfg.compile,
                                       cache_dir=cache_dir)
         n, f = self.env.num_nodes, self.env.num_features
-        self.actor = make_policy(cfg.policy, n, f).to(self.env.device)
-        self.critic = Critic(n, f).to(self.env.device)
+        features = self.scenario.observation.features
+        self.actor = make_policy(cfg.policy, n, f, features).to(self.env.device)
+        self.critic = Critic(n, f, features=features).to(self.env.device)
         mean, std = self._pressure_statistics()
         for net in (self.actor, self.critic):
             net.normaliser.set(mean, std)
@@ -356,8 +357,8 @@ def policy_from_checkpoint(ckpt: dict, num_nodes: int | None = None, device="cpu
     cfg = PPOConfig(**ckpt["ppo_config"])
     scenario: Scenario = scenario_from_dict(ckpt["scenario"])
     n = num_nodes or scenario.layout().num_probes
-    f = sum(1 if x == "pressure" else 2 for x in scenario.observation.features)
-    actor = make_policy(cfg.policy, n, f)
+    f = sum(c.stop - c.start for c in scenario.observation.columns().values())
+    actor = make_policy(cfg.policy, n, f, scenario.observation.features)
     actor.load_state_dict(ckpt["actor"])
     return actor.to(device).eval(), scenario, cfg
 

@@ -100,7 +100,15 @@ class CylinderEnv:
 
     @property
     def num_features(self) -> int:
-        return sum(1 if f == "pressure" else 2 for f in self.scenario.observation.features)
+        return sum(c.stop - c.start for c in self.scenario.observation.columns().values())
+
+    def feature_index(self, name: str) -> slice:
+        """The columns of node feature ``name`` (``"pressure"``: Δp, ``"position"``: x*, y*) in the observations."""
+        columns = self.scenario.observation.columns()
+        if name not in columns:
+            raise ValueError(f"CylinderEnv.feature_index: {name!r} is not an observed feature; this scenario's "
+                             f"observation.features: {list(columns)}")
+        return columns[name]
 
     def reset(self, seed: int | None = None) -> torch.Tensor:
         """Restart every flow at a bank phase drawn from ``episode.start_phases`` (seeded if ``seed`` given)."""

@@ -2,7 +2,7 @@ import pytest
 import torch
 from torch_geometric.utils import to_undirected
 
-from agents.policies import Critic, GCNPolicy, MLPPolicy, ReflectionEquivariantGCN, action_distribution
+from agents.policies import Critic, GCNPolicy, MLPPolicy, ReflectionEquivariantGCN, action_distribution, make_policy
 
 
 def _random_graph(n, gen):
@@ -58,3 +58,22 @@ def test_critic_and_action_distribution():
     dist = action_distribution(torch.zeros(4))
     torch.testing.assert_close(dist.mean, torch.full((4,), 0.5))
     torch.testing.assert_close(dist.stddev, torch.full((4,), 0.02))
+
+
+def test_features_are_found_by_name_whatever_their_order():
+    """Features may be listed in any order; policies took column 0 as pressure and column 2 as y*."""
+    from agents.policies import _Normaliser
+
+    norm = _Normaliser(("position", "pressure"))
+    norm.set(mean=2.0, std=4.0)
+    x = torch.tensor([[[0.5, -0.25, 6.0]]])
+    torch.testing.assert_close(norm(x), torch.tensor([[[0.5, -0.25, 1.0]]]))
+    egcn = make_policy("egcn", 11, 3, ("position", "pressure"))
+    x = torch.randn(4, 11, 3)
+    edge_index = torch.tensor([[i, (i + 1) % 11] for i in range(11)]).T
+    reflected = x * torch.tensor([1.0, -1.0, 1.0])  # y* is column 1 here
+    torch.testing.assert_close(egcn(reflected, edge_index), -egcn(x, edge_index), rtol=0, atol=1e-6)
+    with pytest.raises(ValueError, match="needs the pressure feature"):
+        make_policy("mlp", 11, 2, ("position",))
+    with pytest.raises(ValueError, match="needs the position feature"):
+        make_policy("egcn", 11, 1, ("pressure",))

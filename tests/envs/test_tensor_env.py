@@ -72,3 +72,12 @@ def test_each_agent_is_clipped_before_the_mean(env):
     torch.testing.assert_close(env.jet_command(per_node), torch.full((3,), -9.0 / 11.0) * env.max_strength)
     torch.testing.assert_close(env.jet_command(torch.tensor([3.0, -7.0, 0.5])),
                                torch.tensor([1.0, -1.0, 0.5]) * env.max_strength)
+
+
+def test_feature_columns_follow_the_scenario_order():
+    env = afc_graph.make_env("cylinder11", num_envs=1, observation={"features": ["position", "pressure"]}, **SHORT)
+    assert env.feature_index("pressure") == slice(2, 3) and env.feature_index("position") == slice(0, 2)
+    obs = env.reset(seed=0)
+    torch.testing.assert_close(obs[0, :, 0:2], env.node_positions)
+    with pytest.raises(ValueError, match=r"'velocity' is not an observed feature"):
+        env.feature_index("velocity")

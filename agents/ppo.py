@@ -399,9 +399,19 @@ def _check_run_directory(out: Path, resume: bool, overwrite: bool) -> None:
 
 
 def _differing_fields(saved: PPOConfig, given: PPOConfig) -> dict:
-    """``{field: (saved, given)}`` for the fields a resumed run may not change."""
-    return {f.name: (getattr(saved, f.name), getattr(given, f.name)) for f in dataclasses.fields(PPOConfig)
-            if f.name not in RESUMABLE_CHANGES and getattr(saved, f.name) != getattr(given, f.name)}
+    """``{field: (saved, given)}`` for the fields a resumed run may not change.
+
+    A scenario given as a path counts as the same when both spellings name the same file (``./s.toml``, ``s.toml``).
+    """
+    out = {}
+    for f in dataclasses.fields(PPOConfig):
+        a, b = getattr(saved, f.name), getattr(given, f.name)
+        if f.name in RESUMABLE_CHANGES or a == b:
+            continue
+        if f.name == "scenario" and Path(a).is_file() and Path(b).is_file() and Path(a).resolve() == Path(b).resolve():
+            continue
+        out[f.name] = (a, b)
+    return out
 
 
 def _tensorboard(out: Path, purge_step: int):

@@ -110,3 +110,42 @@ def test_start_phases_follow_the_bank_phase_count():
         load_scenario("cylinder11", episode={"start_phases": [0, 8]})
     with pytest.raises(ScenarioError, match=r"bank.n_phases: got 0; allowed: an integer in \[1, 64\]"):
         load_scenario("cylinder11", bank={"n_phases": 0})
+
+
+# Scenario fields that made loading hang, allocate without bound, or pass values through unchecked.
+UNBOUNDED = [
+    ("[[probes.groups]]\nkind = \"random\"\ncount = 2000\nseed = 0\n", r"probes.groups\[1\].count: got 2000"),
+    ("[[probes.groups]]\nkind = \"random\"\ncount = 900\nseed = 0\n",
+     r"probes.groups\[1\]: got '900 probes 0.15 apart"),
+    ("[[probes.groups]]\nkind = \"ring\"\nradius = 1.0\ncount = -1\n", r"probes.groups\[1\].count: got -1"),
+    ("[[probes.groups]]\nkind = \"grid\"\nx = [" + ", ".join(["2.0"] * 400) + "]\ny = ["
+     + ", ".join(["0.1"] * 300) + "]\n", r"probes.groups\[1\]: got '400 x 300 probes'"),
+    ("[episode]\ncontrol_interval = 1e9\n", "episode.t_end"),
+    ("[episode]\ncontrol_interval = 1e307\nt_end = 1e307\n", r"episode.t_end: got 1e\+307"),
+    ("[observation]\npressure_scale = 1e-40\n", "observation.pressure_scale"),
+    ("[jets]\ntime_constant = 1e300\n", "jets.time_constant"),
+    ("[[probes.groups]]\nkind = \"points\"\ncoords = [[1.0, 0.2, 0.3]]\n", r"probes.groups\[1\].coords\[0\]"),
+    ("[graph]\nconnectivity = \"edges\"\nedges = [[0, 1.5]]\n", r"edges\[0\]: got \(0, 1.5\); allowed"),
+]
+
+
+@pytest.mark.parametrize("extra, field", UNBOUNDED)
+def test_scenario_fields_are_bounded_and_checked(tmp_path, extra, field):
+    path = tmp_path / "bad.toml"
+    path.write_text(BASE + extra)
+    with pytest.raises(ScenarioError, match=field):
+        load_scenario(path)
+
+
+def test_huge_strings_and_other_encodings_are_refused_without_echoing_them(tmp_path):
+    path = tmp_path / "big.toml"
+    path.write_text(BASE.replace('name = "t"', 'name = "t"\ndescription = "' + "x" * 100_000 + '"'))
+    with pytest.raises(ScenarioError, match=r"description: got 'xxx.*\(100002 characters\); allowed") as info:
+        load_scenario(path)
+    assert len(str(info.value)) < 400
+    path.write_text("x = \"" + "y" * 300_000 + "\"\n")
+    with pytest.raises(ScenarioError, match="at most 262144 bytes"):
+        load_scenario(path)
+    path.write_bytes(BASE.encode("utf-16"))
+    with pytest.raises(ScenarioError, match=r"big.toml: not UTF-8 text"):
+        load_scenario(path)

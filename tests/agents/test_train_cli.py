@@ -122,3 +122,15 @@ def test_resume_names_the_differing_fields_and_accepts_another_backend(tmp_path,
     assert resumed.iteration == 1
     resumed.run()
     assert purged == [2]  # the step of iteration 1 is kept; anything logged after the checkpoint is dropped
+
+
+def test_resume_accepts_another_spelling_of_the_same_scenario_file(tmp_path, monkeypatch):
+    from afc_graph.scenario import SCENARIO_DIR
+
+    (tmp_path / "s.toml").write_text((SCENARIO_DIR / "cylinder11.toml").read_text())
+    monkeypatch.chdir(tmp_path)
+    cfg = dict(TINY, scenario="s.toml")
+    Trainer(PPOConfig(iterations=1, **cfg), tmp_path / "run", progress=False).run()
+    again = Trainer(PPOConfig(iterations=2, **dict(cfg, scenario="./s.toml")), tmp_path / "run", resume=True,
+                    progress=False)
+    assert again.iteration == 1

@@ -74,24 +74,20 @@ class ScenarioError(ValueError):
     """A scenario file or override is invalid; the message names the file and the field."""
 
 
-@dataclass(frozen=True)
-class FlowSpec:
-    """Flow and discretisation (see :class:`afc_graph.solver.SolverConfig`)."""
-
-    cells_per_diameter: int = 10
-    reynolds: float = 100.0
-    cylinder_offset: float = 0.05
-    symmetric: bool = False
-    lattice_velocity: float = 0.05
+_SOLVER_DEFAULTS = SolverConfig()
 
 
 @dataclass(frozen=True)
 class JetSpec:
-    """Jets: angular width, maximum |Q| as a fraction of Q_ref, smoothing time constant in t*."""
+    """Jets: angular width, maximum |Q| as a fraction of Q_ref, smoothing time constant in t*.
 
-    width_deg: float = 10.0
+    ``width_deg`` and ``time_constant`` are the solver's ``jet_width_deg`` and ``jet_time_constant``
+    (their defaults are the solver's).
+    """
+
+    width_deg: float = _SOLVER_DEFAULTS.jet_width_deg
     max_strength: float = 0.067
-    time_constant: float = 0.05
+    time_constant: float = _SOLVER_DEFAULTS.jet_time_constant
 
 
 @dataclass(frozen=True)
@@ -184,7 +180,9 @@ class BankSpec:
                             n_phases=self.n_phases)
 
 
-SECTIONS = {"flow": FlowSpec, "jets": JetSpec, "episode": EpisodeSpec, "probes": ProbeSpec, "graph": GraphSpec,
+#: The ``[flow]`` table is the solver configuration itself: any :class:`SolverConfig` field but the jets'
+#: two (stated in ``[jets]``), with the solver's defaults (the accurate grid, docs/validation.md).
+SECTIONS = {"flow": SolverConfig, "jets": JetSpec, "episode": EpisodeSpec, "probes": ProbeSpec, "graph": GraphSpec,
             "observation": ObservationSpec, "reward": RewardSpec, "bank": BankSpec}
 
 
@@ -192,7 +190,7 @@ SECTIONS = {"flow": FlowSpec, "jets": JetSpec, "episode": EpisodeSpec, "probes":
 class Scenario:
     name: str
     description: str = ""
-    flow: FlowSpec = field(default_factory=FlowSpec)
+    flow: SolverConfig = field(default_factory=SolverConfig)
     jets: JetSpec = field(default_factory=JetSpec)
     episode: EpisodeSpec = field(default_factory=EpisodeSpec)
     probes: ProbeSpec = field(default_factory=ProbeSpec)
@@ -203,10 +201,9 @@ class Scenario:
     source: str = "<inline>"
 
     def solver_config(self) -> SolverConfig:
-        f, j = self.flow, self.jets
-        return SolverConfig(cells_per_diameter=f.cells_per_diameter, reynolds=f.reynolds,
-                            lattice_velocity=f.lattice_velocity, cylinder_offset=f.cylinder_offset,
-                            symmetric=f.symmetric, jet_width_deg=j.width_deg, jet_time_constant=j.time_constant)
+        """The ``[flow]`` table with the jets' width and time constant from ``[jets]``."""
+        return dataclasses.replace(self.flow, jet_width_deg=self.jets.width_deg,
+                                   jet_time_constant=self.jets.time_constant)
 
     def layout(self) -> layouts.ProbeLayout:
         """The probe layout in its stated frame."""
@@ -222,6 +219,8 @@ class Scenario:
     def to_dict(self) -> dict:
         out = dataclasses.asdict(self)
         out.pop("source")
+        for name in _JET_FIELDS:  # stated in [jets]
+            out["flow"].pop(name)
         return out
 
 
@@ -307,16 +306,28 @@ def scenario_from_dict(data: dict, source: str = "<inline>", overrides: dict | N
     return scenario
 
 
+#: Solver fields that a scenario states in ``[jets]`` instead of ``[flow]``.
+_JET_FIELDS = {"jet_width_deg": "jets.width_deg", "jet_time_constant": "jets.time_constant"}
+
+
 def _build(cls, table: dict, where: str):
-    fields = {f.name: f for f in dataclasses.fields(cls)}
+    fields = {f.name: f for f in dataclasses.fields(cls) if not (cls is SolverConfig and f.name in _JET_FIELDS)}
     hints = typing.get_type_hints(cls)
+    moved = sorted(set(table) & set(_JET_FIELDS)) if cls is SolverConfig else []
+    if moved:
+        raise ScenarioError(f"{where}: {moved} belong in [jets]; allowed there: {[_JET_FIELDS[k] for k in moved]}")
     unknown = sorted(set(table) - set(fields))
     if unknown:
         raise ScenarioError(f"{where}: unknown field(s) {unknown}; allowed: {sorted(fields)}")
     values = {}
     for key, value in table.items():
         values[key] = _coerce(value, hints[key], f"{where}.{key}")
-    return cls(**values)
+    if cls is not SolverConfig:
+        return cls(**values)
+    try:
+        return cls(**values)
+    except ConfigError as exc:
+        raise ScenarioError(f"{where} {exc}") from exc
 
 
 def _coerce(value, hint, where):

@@ -149,3 +149,18 @@ def test_huge_strings_and_other_encodings_are_refused_without_echoing_them(tmp_p
     path.write_bytes(BASE.encode("utf-16"))
     with pytest.raises(ScenarioError, match=r"big.toml: not UTF-8 text"):
         load_scenario(path)
+
+
+def test_the_flow_table_is_the_solver_configuration_with_its_defaults():
+    """[flow] re-declared five SolverConfig fields with other defaults (10 cells/D, U = 0.05 against 40, 0.03)."""
+    from afc_graph.scenario import scenario_from_dict
+    from afc_graph.solver import SolverConfig
+
+    bare = scenario_from_dict({"probes": {"groups": [{"kind": "points", "coords": [[1.0, 0.0], [2.0, 0.5]]}]},
+                               "graph": {"connectivity": "edges", "edges": [[0, 1]]}})
+    assert bare.solver_config() == SolverConfig()
+    sc = load_scenario("cylinder11", flow={"bulk_viscosity_ratio": 1.0, "cylinder_interpolation": "quadratic"})
+    assert sc.solver_config().bulk_viscosity_ratio == 1.0 and sc.solver_config().lattice_velocity == 0.05
+    assert scenario_from_dict(sc.to_dict()).solver_config() == sc.solver_config()
+    with pytest.raises(ScenarioError, match=r"\['jet_width_deg'\] belong in \[jets\]; allowed there"):
+        load_scenario("cylinder11", flow={"jet_width_deg": 12.0})

@@ -21,6 +21,7 @@ import math
 import sys
 import typing
 from dataclasses import dataclass, field
+from importlib import resources
 from pathlib import Path
 
 import numpy as np
@@ -34,7 +35,8 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-SCENARIO_DIR = Path(__file__).resolve().parent.parent / "scenarios"
+#: The shipped scenario files: the top-level ``scenarios/`` folder, packaged as ``afc_graph.scenarios``.
+SCENARIO_DIR = Path(str(resources.files("afc_graph.scenarios")))
 PROBE_KINDS = {
     "points": {"coords": list},
     "grid": {"x": list, "y": list},

@@ -1,0 +1,1 @@
+"""The shipped scenario files (TOML), packaged as ``afc_graph.scenarios``."""

@@ -1,0 +1,55 @@
+"""The wheel carries every package, the scenario files, the kernel source and the accuracy table."""
+
+import os
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+
+def test_the_package_list_covers_the_tree():
+    listed = set(tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"])
+    found = {".".join(p.parent.relative_to(ROOT).parts) for top in ("afc_graph", "agents")
+             for p in (ROOT / top).rglob("__init__.py") if "__pycache__" not in p.parts}
+    assert listed == found | {"afc_graph.scenarios"}
+
+
+@pytest.mark.slow
+def test_a_built_wheel_installed_elsewhere_loads_every_shipped_scenario(tmp_path):
+    """A non-editable install found no scenario: they lay outside the package."""
+    build = [sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "-w", str(tmp_path / "wheel"), str(ROOT)]
+    try:
+        import setuptools  # noqa: F401  (build here, without fetching a build backend)
+
+        build.insert(4, "--no-build-isolation")
+    except ImportError:
+        pass
+    subprocess.run(build, check=True, capture_output=True, timeout=600)
+    (wheel,) = (tmp_path / "wheel").glob("afc_graph-*.whl")
+    names = set(zipfile.ZipFile(wheel).namelist())
+    shipped = sorted(p.name for p in (ROOT / "scenarios").glob("*.toml"))
+    assert {f"afc_graph/scenarios/{n}" for n in shipped} <= names
+    assert {"afc_graph/solver/backends/lbm_kernel.c", "afc_graph/accuracy.json"} <= names
+    target = tmp_path / "site"
+    subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--target", str(target), str(wheel)],
+                   check=True, capture_output=True, timeout=600)
+    code = ("import afc_graph, json; from afc_graph import available_scenarios, load_scenario; "
+            "[load_scenario(n) for n in available_scenarios()]; "
+            "print(json.dumps([afc_graph.__file__, available_scenarios()]))")
+    env = {**os.environ, "PYTHONPATH": str(target)}
+    out = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True,
+                         timeout=300)
+    assert out.returncode == 0, out.stderr
+    import json
+
+    where, names_loaded = json.loads(out.stdout.strip().splitlines()[-1])
+    assert where.startswith(str(target)) and names_loaded == [n[:-5] for n in shipped]

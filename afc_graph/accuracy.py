@@ -27,6 +27,9 @@ from .solver import SolverConfig
 #: Largest allowed |relative error| per quantity (the jet-flux error is already relative to the command).
 BAR = {"mean_cd": 0.01, "strouhal": 0.01, "symmetric_cd": 0.01, "cl_max": 0.02, "jet_mean_cd": 0.02,
        "jet_mean_cl": 0.02, "jet_strouhal": 0.02, "jet_flux_error": 0.01}
+#: The ringing part of the bar: rms of C_D above three times the shedding frequency (the incompressible
+#: FEniCS reference series has 0.0001 by that measure) and the Schaefer-Turek bounds on C_D,max.
+RINGING_BAR = {"cd_ringing_rms": 0.003, "cd_max": (3.22, 3.24)}
 _WARNED: set = set()
 
 

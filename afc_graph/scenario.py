@@ -136,6 +136,11 @@ class ObservationSpec:
         """The node-feature columns of each feature, ``{name: slice}``, in the order of ``features``."""
         return feature_columns(self.features)
 
+    @property
+    def num_features(self) -> int:
+        """Node-feature columns in all."""
+        return sum(FEATURE_WIDTHS[name] for name in self.features)
+
 
 #: Columns each node feature takes: the pressure Δp, the flow-aligned position (x*, y*).
 FEATURE_WIDTHS = {"pressure": 1, "position": 2}

@@ -44,6 +44,17 @@ def strouhal(t: np.ndarray, lift: np.ndarray, both: bool = False) -> float:
     return float((at.size - 1) / (per_period * (times[-1] - times[0])))
 
 
+def windowed_spectrum(t: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Frequencies (1/t*), rfft of the mean-removed series under a Hann window, and the window.
+
+    ``t`` must be evenly spaced.
+    """
+    t, v = np.asarray(t, dtype=float), np.asarray(values, dtype=float)
+    w = np.hanning(v.size)
+    freq = np.fft.rfftfreq(v.size, d=(t[-1] - t[0]) / (v.size - 1))
+    return freq, np.fft.rfft((v - v.mean()) * w), w
+
+
 def high_frequency_rms(t: np.ndarray, values: np.ndarray, cutoff: float) -> float:
     """Root mean square of the part of ``values`` above frequency ``cutoff`` (1/t* units).
 
@@ -52,15 +63,13 @@ def high_frequency_rms(t: np.ndarray, values: np.ndarray, cutoff: float) -> floa
     window's mean square); e.g. ``cutoff = 3 St`` isolates what rings above the shedding harmonics
     that matter, such as the acoustic modes of a weakly compressible solver.
     """
-    t, v = np.asarray(t, dtype=float), np.asarray(values, dtype=float)
-    if v.size < 4:
+    n = np.asarray(values).size
+    if n < 4:
         return float("nan")
-    w = np.hanning(v.size)
-    spectrum = np.fft.rfft((v - v.mean()) * w)
-    freq = np.fft.rfftfreq(v.size, d=(t[-1] - t[0]) / (v.size - 1))
+    freq, spectrum, w = windowed_spectrum(t, values)
     power = np.abs(spectrum) ** 2
-    power[1:(v.size + 1) // 2] *= 2.0  # one-sided: every bin but DC (and Nyquist for even sizes) counts twice
-    return float(np.sqrt(power[freq > cutoff].sum() / np.mean(w * w)) / v.size)
+    power[1:(n + 1) // 2] *= 2.0  # one-sided: every bin but DC (and Nyquist for even sizes) counts twice
+    return float(np.sqrt(power[freq > cutoff].sum() / np.mean(w * w)) / n)
 
 
 def summarize(t: np.ndarray, drag: np.ndarray, lift: np.ndarray) -> dict:

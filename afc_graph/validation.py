@@ -13,7 +13,7 @@ from dataclasses import replace
 import numpy as np
 import torch
 
-from .accuracy import misses
+from .accuracy import RINGING_BAR, misses
 from .solver import CylinderFlow, FlowState, SolverConfig
 from .solver.bank import BankSettings, StartBank, generate
 from .solver.flow import diverged_stage
@@ -24,9 +24,7 @@ from .statistics import high_frequency_rms, oscillation_amplitude, strouhal
 #: Strouhal number and the symmetric drag; Schaefer & Turek's 2D-2 benchmark (bounds 0.99-1.01) for the
 #: maximum lift (the FEniCS run's lift amplitude, about 1.05, lies above those bounds by its mesh error).
 REFERENCE = {"mean_cd": 3.205, "strouhal": 0.300, "cl_max": 1.00, "symmetric_cd": 2.933}
-#: Bar on the drag's ringing: rms of C_D above three times the shedding frequency (the incompressible
-#: FEniCS reference series has 0.0016 by the same measure) and the Schaefer-Turek bounds on C_D,max.
-RINGING_BAR = {"cd_ringing_rms": 0.003, "cd_max": (3.22, 3.24)}
+
 
 
 def box_mass_flux(flow: CylinderFlow, state: FlowState, box) -> torch.Tensor:

@@ -357,8 +357,7 @@ def policy_from_checkpoint(ckpt: dict, num_nodes: int | None = None, device="cpu
     cfg = PPOConfig(**ckpt["ppo_config"])
     scenario: Scenario = scenario_from_dict(ckpt["scenario"])
     n = num_nodes or scenario.layout().num_probes
-    f = sum(c.stop - c.start for c in scenario.observation.columns().values())
-    actor = make_policy(cfg.policy, n, f, scenario.observation.features)
+    actor = make_policy(cfg.policy, n, scenario.observation.num_features, scenario.observation.features)
     actor.load_state_dict(ckpt["actor"])
     return actor.to(device).eval(), scenario, cfg
 

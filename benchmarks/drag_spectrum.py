@@ -19,14 +19,13 @@ import numpy as np
 
 from afc_graph.plots import pyplot, read_reference
 from afc_graph.solver import bank as bank_mod
-from afc_graph.statistics import high_frequency_rms, strouhal
+from afc_graph.statistics import high_frequency_rms, strouhal, windowed_spectrum
 
 
 def amplitude_spectrum(t: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Frequencies (1/t*) and one-sided amplitude spectrum of the mean-removed, Hann-windowed series."""
-    w = np.hanning(values.size)
-    spec = np.abs(np.fft.rfft((values - values.mean()) * w)) * 2.0 / w.sum()
-    return np.fft.rfftfreq(values.size, d=(t[-1] - t[0]) / (values.size - 1)), spec
+    freq, spectrum, w = windowed_spectrum(t, values)
+    return freq, np.abs(spectrum) * 2.0 / w.sum()
 
 
 def describe(label: str, t: np.ndarray, cd: np.ndarray, st: float) -> dict:

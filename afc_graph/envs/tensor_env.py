@@ -100,7 +100,7 @@ class CylinderEnv:
 
     @property
     def num_features(self) -> int:
-        return sum(c.stop - c.start for c in self.scenario.observation.columns().values())
+        return self.scenario.observation.num_features
 
     def feature_index(self, name: str) -> slice:
         """The columns of node feature ``name`` (``"pressure"``: Δp, ``"position"``: x*, y*) in the observations."""

@@ -35,7 +35,7 @@ def box_mass_flux(flow: CylinderFlow, state: FlowState, box) -> torch.Tensor:
     adjacent nodes; faces touching a solid node carry no flux.
     """
     i0, i1, j0, j1 = box
-    f = state.populations
+    f = flow.finest(state)
     jx, jy = momentum(f)
     fluid = (~flow._solid).to(f.dtype)
     jx, jy = jx * fluid, jy * fluid
@@ -55,7 +55,7 @@ def box_mass_flux(flow: CylinderFlow, state: FlowState, box) -> torch.Tensor:
 def box_mass(flow: CylinderFlow, state: FlowState, box) -> torch.Tensor:
     """Fluid mass ``(B,)`` inside ``box`` (same face coordinates as :func:`box_mass_flux`), lattice units."""
     i0, i1, j0, j1 = box
-    rho = state.populations.sum(1)
+    rho = flow.finest(state).sum(1)
     return (rho[:, i0:i1, j0:j1] * (~flow._solid[i0:i1, j0:j1]).to(rho.dtype)).sum((-2, -1))
 
 
@@ -78,7 +78,8 @@ def measure_jet_flux(flow: CylinderFlow, state: FlowState, q1: float, duration: 
     g = flow.geometry
     xc, yc = g.cylinder_centre
     box = (round(xc - 0.8 * g.n), round(xc + 0.8 * g.n), round(yc), round(yc + 0.9 * g.n))
-    pair = FlowState(state.populations[:1].repeat(2, 1, 1, 1), state.jet_strength[:1].repeat(2) * 0,
+    one = state.populations[:1]
+    pair = FlowState(one.repeat(2, *[1] * (one.dim() - 1)), state.jet_strength[:1].repeat(2) * 0,
                      state.step[:1].repeat(2))
     command = torch.tensor([q1, 0.0], dtype=flow.dtype, device=flow.device)
     pair, _ = flow.advance(pair, command, flow.config.steps_for(settle))
@@ -93,7 +94,8 @@ def measure_jet_flux(flow: CylinderFlow, state: FlowState, q1: float, duration: 
         pair, _ = flow.advance(pair, command, 1, check=k == steps - 1)
         before, face_flux = face_flux, box_mass_flux(flow, pair, box).double()
         outflow += 0.5 * (before + face_flux)
-    stored = (box_mass(flow, pair, box).double() - mass0) / (flow.config.lattice_velocity * g.n)
+    # face fluxes are per step of the finest block; a solver step is `substeps` of them
+    stored = (box_mass(flow, pair, box).double() - mass0) / (flow.config.lattice_velocity * g.n * flow.substeps)
     box_flux = (outflow + stored) / steps
     measured, boxed = through_jet / steps, float(box_flux[0] - box_flux[1])
     return {"jet_flux_command": q1, "jet_flux_measured": measured, "jet_flux_error": abs(measured / q1 - 1.0),
@@ -182,7 +184,7 @@ def validate(resolution: int, t_end: float = 70.0, window: float = 20.0, device=
     result = {
         "cells_per_diameter": resolution,
         "lattice_velocity": config.lattice_velocity,
-        "nodes": flow.nx * flow.ny,
+        "nodes": int(np.prod(flow.population_shape[1:])),
         "t_end": t_end,
         "window": window,
         **{k: bank.uncontrolled[k] for k in ("mean_cd", "cd_max", "cd_amplitude", "cl_max", "cl_amplitude",

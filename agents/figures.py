@@ -30,10 +30,11 @@ def time_series(res, symmetric_cd, training_t_end, path, label):
 def flow_field(env, res, path):
     plt = _plt()
     geo = env.flow.geometry
-    length, height = geo.nx / geo.n, geo.ny / geo.n
+    nx, ny = np.asarray(res["u_now"]).shape[1:]  # the field spans the channel at the finest resolution
+    length, height = nx / geo.n, ny / geo.n
     xc, yc = np.array(geo.cylinder_centre) / geo.n
-    x = (np.arange(geo.nx) + 0.5) / geo.n
-    y = (np.arange(geo.ny) + 0.5) / geo.n
+    x = (np.arange(nx) + 0.5) / geo.n
+    y = (np.arange(ny) + 0.5) / geo.n
     fig, axes = plt.subplots(2, 1, figsize=(9, 4.6))
     for ax, u, title in ((axes[0], res["u_now"], "instantaneous"), (axes[1], res["u_mean"], "time-averaged")):
         speed = np.hypot(u[0], u[1]).T

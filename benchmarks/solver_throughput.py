@@ -21,6 +21,7 @@ import time
 
 import torch
 
+from afc_graph.cli import parse_override
 from afc_graph.solver import CylinderFlow, SolverConfig
 
 BYTES_PER_CELL_UPDATE = 72
@@ -65,13 +66,13 @@ def measure(resolution: int, batch: int, mode: str, steps: int, repeats: int, de
         walls.append(time.perf_counter() - w0)
         cpus.append(time.process_time() - c0)
     wall, cpu = statistics.median(walls), statistics.median(cpus)
-    cells = flow.nx * flow.ny
+    cells = flow.cell_updates_per_step
     updates = cells * steps * batch
     env_tstar = steps * cfg.dt * batch
     return {
         "bench": "solver_throughput", "device": str(flow.device), "threads": torch.get_num_threads(),
         "resolution": resolution, "lattice_velocity": lattice_velocity, "B": batch, "mode": mode,
-        "backend": flow.backend, "nodes": cells, "steps": steps,
+        "backend": flow.backend, "nodes": cells, "steps": steps, **({"set": overrides} if overrides else {}),
         "wall_s": round(wall, 4), "cpu_s": round(cpu, 4), "warmup_s": round(warmup_s, 2),
         "cell_updates_per_s": round(updates / wall), "cpu_s_per_env_tstar": round(cpu / env_tstar, 4),
         "wall_s_per_env_tstar": round(wall / env_tstar, 4), "env_tstar_per_s": round(env_tstar / wall, 3),
@@ -90,6 +91,8 @@ def main(argv=None) -> None:
     p.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's choice)")
     p.add_argument("--device", default="cpu")
     p.add_argument("--lattice-velocity", type=float, default=0.05, help="sets the steps per t* (default 0.05)")
+    p.add_argument("--set", nargs="+", type=parse_override, default=[], metavar="FIELD=VALUE",
+                   help="further SolverConfig fields, e.g. refinement_ends=[6.0]")
     args = p.parse_args(argv)
     if args.threads:
         torch.set_num_threads(args.threads)
@@ -99,7 +102,8 @@ def main(argv=None) -> None:
     for n in args.resolution:
         for b in args.batch:
             for mode in args.modes:
-                row = measure(n, b, mode, args.steps, args.repeats, args.device, args.lattice_velocity)
+                row = measure(n, b, mode, args.steps, args.repeats, args.device, args.lattice_velocity,
+                              dict(args.set))
                 row["roofline_fraction"] = round(row["cell_updates_per_s"] * BYTES_PER_CELL_UPDATE / bw, 4)
                 print(json.dumps(row), flush=True)
 

@@ -36,7 +36,7 @@ from .atomic import atomic_torch_save
 from .cache import CACHE_ENV, default_cache_dir  # noqa: F401  (CACHE_ENV: part of this module's API)
 from .config import SolverConfig
 from .flow import CylinderFlow, FlowState, diverged_stage
-from .geometry import build_geometry
+from .geometry import population_shape
 
 FORMAT_VERSION = 3  # 2: states hold post-collision populations; 3: the checksum covers every field
 
@@ -125,7 +125,7 @@ class StartBank:
     def initial_state(self, flow: CylinderFlow, phases) -> FlowState:
         """A new batch, one flow per entry of ``phases``."""
         ph = torch.as_tensor(phases, dtype=torch.long).reshape(-1)
-        empty = FlowState(torch.empty((ph.numel(), 9, flow.nx, flow.ny), dtype=flow.dtype, device=flow.device),
+        empty = FlowState(torch.empty((ph.numel(), *flow.population_shape), dtype=flow.dtype, device=flow.device),
                           torch.zeros(ph.numel(), dtype=flow.dtype, device=flow.device),
                           torch.zeros(ph.numel(), dtype=torch.long, device=flow.device))
         return self.reset_at(flow, empty, torch.arange(ph.numel()), ph)
@@ -209,7 +209,8 @@ def _steady_bank(config: SolverConfig, settings: BankSettings, device, progress,
     n = settings.n_phases
     stats = {"mean_cd": drag, "cd_max": drag, "cd_amplitude": 0.0, "cl_max": 0.0, "cl_amplitude": 0.0,
              "mean_cl": 0.0, "strouhal": float("nan")}
-    states = state.populations[0].float().cpu().expand(n, -1, -1, -1).contiguous()
+    one = state.populations[0].float().cpu()
+    states = one.expand(n, *one.shape).contiguous()
     return StartBank(config, settings, states, torch.zeros(n), torch.arange(n) / n, stats, drag,
                      torch.tensor([[drag], [0.0]], dtype=torch.float32), backend=flow.backend)
 
@@ -315,11 +316,10 @@ def load(path, config: SolverConfig | None = None) -> StartBank:
     if config is not None and file_config != config:
         diff = {k: (v, getattr(config, k)) for k, v in file_config.to_dict().items() if getattr(config, k) != v}
         raise BankError(f"bank file {path} was made for another solver configuration: (file, expected) = {diff}")
-    geo = build_geometry(file_config)
-    flow_shape = (geo.nx, geo.ny)
-    if tuple(states.shape[1:]) != (9, *flow_shape) or not bool(torch.isfinite(states).all()):
+    shape = population_shape(file_config)
+    if tuple(states.shape[1:]) != shape or not bool(torch.isfinite(states).all()):
         raise BankError(f"bank file {path}: states of shape {tuple(states.shape)} do not fit the configuration "
-                        f"(expected (n, 9, {flow_shape[0]}, {flow_shape[1]}), finite)")
+                        f"(expected (n, {', '.join(map(str, shape))}), finite)")
     return StartBank(file_config, settings, states, data["jet_strength"], data["phases"],
                      dict(data["uncontrolled"]), float(data["symmetric_cd"]), data["series"],
                      str(data.get("backend", "unknown")))

@@ -16,6 +16,10 @@ DEFAULT_LATTICE_VELOCITY = 0.03
 #: cells/D); 10 damps it to 0.0008 and moves <C_D>, St and the symmetric drag by less than 0.05%
 #: (docs/validation.md, "Sound").
 DEFAULT_BULK_VISCOSITY_RATIO = 10.0
+#: Most refinement levels a configuration may have, and the least length of the finest block behind
+#: the cylinder centre (D).
+MAX_REFINEMENT_LEVELS = 3
+MIN_FINE_WAKE = 1.5
 #: Interpolated bounce-back schemes for the cylinder.
 INTERPOLATIONS = ("linear", "quadratic")
 
@@ -73,6 +77,12 @@ class SolverConfig:
         cylinder_interpolation: interpolated bounce-back on the cylinder, ``"linear"`` or
             ``"quadratic"`` (Bouzidi, Firdaouss & Lallemand 2001; default ``"linear"``).
         cylinder: False gives an empty channel (Poiseuille verification; no jets).
+        refinement_ends: static grid refinement (docs/refinement.md): the streamwise end, in D from the
+            inlet, of each refined level, finest first (default ``()``: one uniform grid). With ``k`` ends
+            the channel is ``k + 1`` full-height blocks: ``[0, e_1]`` at ``cells_per_diameter`` (it holds
+            the cylinder and the jets), ``[e_1, e_2]`` at half that, ..., ``[e_k, length]`` at
+            ``cells_per_diameter / 2^k``; each coarser block takes one step per two steps of its finer
+            neighbour (acoustic scaling), and ``dt`` is the coarsest block's step.
         perturbation: amplitude, relative to ``U_b``, of the vortex-pair perturbation
             added to the initial Poiseuille flow behind the cylinder to trigger
             shedding quickly (default 0.1; 0 disables it).
@@ -97,6 +107,7 @@ class SolverConfig:
     bulk_viscosity_ratio: float = DEFAULT_BULK_VISCOSITY_RATIO
     cylinder_interpolation: str = "linear"
     perturbation: float = 0.1
+    refinement_ends: tuple = ()
 
     def __post_init__(self) -> None:
         n = self.cells_per_diameter
@@ -133,27 +144,66 @@ class SolverConfig:
                " or ".join(repr(k) for k in INTERPOLATIONS), self.cylinder_interpolation)
         _check(_real(self.perturbation) and 0.0 <= self.perturbation <= 0.5, "perturbation", "a number in [0, 0.5]",
                self.perturbation)
+        self._check_refinement()
         tau = 3.0 * self.viscosity_lattice + 0.5
         _check(tau > 0.5005, "lattice_velocity",
                f"a value giving relaxation time tau > 0.5005 (got tau = {tau:.5f}; raise it or the resolution)",
                self.lattice_velocity)
 
+    def _check_refinement(self) -> None:
+        ends = self.refinement_ends
+        if isinstance(ends, list):
+            object.__setattr__(self, "refinement_ends", ends := tuple(ends))
+        allowed = (f"a list of at most {MAX_REFINEMENT_LEVELS} increasing positions (D from the inlet), the first "
+                   f">= cylinder_x + {MIN_FINE_WAKE:g}, the last <= length - sponge_length - 1, each on a cell face of "
+                   "the coarser block")
+        _check(isinstance(ends, tuple) and len(ends) <= MAX_REFINEMENT_LEVELS and all(_real(e) for e in ends),
+               "refinement_ends", allowed, ends)
+        if not ends:
+            return
+        k = len(ends)
+        _check(self.cells_per_diameter % 2**k == 0 and self.cells_per_diameter // 2**k >= 4,
+               "cells_per_diameter", f"a multiple of 2^{k} = {2**k} giving at least 4 cells/D on the coarsest block "
+               f"(refinement_ends has {k} levels)", self.cells_per_diameter)
+        ok = ends[0] >= self.cylinder_x + MIN_FINE_WAKE and ends[-1] <= self.length - self.sponge_length - 1.0
+        ok &= all(b > a for a, b in zip(ends, ends[1:]))
+        for level, end in enumerate(ends):  # the end of block `level` is a face of block `level + 1`
+            cells = end * self.cells_per_diameter / 2 ** (level + 1)
+            ok &= abs(cells - round(cells)) < 1e-9
+        _check(ok, "refinement_ends", allowed, ends)
+
+    @property
+    def levels(self) -> int:
+        """Number of grid blocks (1 + the number of refinement levels)."""
+        return 1 + len(self.refinement_ends)
+
+    @property
+    def coarsest_cells_per_diameter(self) -> int:
+        """Resolution of the coarsest block (``cells_per_diameter`` on a uniform grid)."""
+        return self.cells_per_diameter // 2 ** len(self.refinement_ends)
+
     @property
     def viscosity_lattice(self) -> float:
-        """Kinematic viscosity in lattice units."""
-        return self.lattice_velocity * self.cells_per_diameter / self.reynolds
+        """Kinematic viscosity in lattice units of the coarsest block (the smallest of all blocks)."""
+        return self.lattice_velocity * self.coarsest_cells_per_diameter / self.reynolds
 
     @property
     def dt(self) -> float:
-        """Solver time step in t* units."""
-        return self.lattice_velocity / self.cells_per_diameter
+        """Solver time step in t* units (the coarsest block's step on a refined grid)."""
+        return self.lattice_velocity / self.coarsest_cells_per_diameter
 
     def steps_for(self, duration: float) -> int:
         """Number of solver steps covering ``duration`` t* (at least one)."""
         return max(1, round(duration / self.dt))
 
     def to_dict(self) -> dict:
-        return dataclasses.asdict(self)
+        """The fields as plain data (``refinement_ends`` as a list, left out on a uniform grid so that the
+        keys of uniform configurations, and the caches named by them, stay as they were)."""
+        out = dataclasses.asdict(self)
+        out["refinement_ends"] = list(self.refinement_ends)
+        if not self.refinement_ends:
+            del out["refinement_ends"]
+        return out
 
     @classmethod
     def from_dict(cls, data: dict) -> "SolverConfig":

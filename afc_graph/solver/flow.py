@@ -126,10 +126,16 @@ class CylinderFlow:
         probe pressures ``(B, P)``.
     """
 
+    def __new__(cls, config: SolverConfig | None = None, *args, **kwargs):
+        if cls is CylinderFlow and config is not None and config.refinement_ends:
+            from .refined import RefinedFlow  # a refined grid: the same interface over several blocks
+
+            return super().__new__(RefinedFlow)
+        return super().__new__(cls)
+
     def __init__(self, config: SolverConfig | None = None, device="cpu", dtype=torch.float32,
                  compile: bool | str = False):
-        if not any(compile is mode or (isinstance(mode, str) and compile == mode) for mode in COMPILE_MODES):
-            raise ValueError(f"CylinderFlow.compile: got {compile!r}, allowed: False, True, 'inductor', 'native'")
+        _check_compile(compile)
         self.config = config or SolverConfig()
         self.device = torch.device(device)
         self.dtype = dtype
@@ -147,6 +153,25 @@ class CylinderFlow:
         self.stepper: backends.Backend = backends.create(compile, self.tables, self.device, dtype)
         self.backend: str = self.stepper.name
 
+    @property
+    def population_shape(self) -> tuple[int, ...]:
+        """Shape of one flow's populations: ``(9, X, Y)`` (``(9, M)`` on a refined grid)."""
+        return (9, self.nx, self.ny)
+
+    @property
+    def cell_updates_per_step(self) -> int:
+        """Node updates of one flow in one solver step (on a refined grid, every block's, its sub-steps counted)."""
+        return self.nx * self.ny
+
+    @property
+    def substeps(self) -> int:
+        """Steps of the finest grid (block) per solver step: 1 (``2^k`` on a grid with ``k`` refinement levels)."""
+        return 2 ** len(self.config.refinement_ends)
+
+    def finest(self, state: FlowState) -> torch.Tensor:
+        """The populations ``(B, 9, X, Y)`` of the grid (block) that holds the cylinder: ``self.geometry``'s."""
+        return state.populations
+
     def jet_mass_flux(self, state: FlowState) -> torch.Tensor:
         """Mass ``(B, 2)`` that the upper and lower jet inject into the fluid in the next step, U_b D units.
 
@@ -154,7 +179,7 @@ class CylinderFlow:
         the interpolated bounce-back leaks; compare with ``state.jet_strength`` (upper) and its negative.
         """
         b = state.batch_size
-        g1, value = step.link_values(self.tables, state.populations.reshape(b, -1), state.jet_strength)
+        g1, value = step.link_values(self.tables, self.finest(state).reshape(b, -1), state.jet_strength)
         return ((value - g1) @ self.tables.jet_masks) / (self.config.lattice_velocity * self.geometry.n)
 
     def applied_strength(self, strength: torch.Tensor, command: torch.Tensor) -> torch.Tensor:
@@ -208,11 +233,12 @@ class CylinderFlow:
 
     def check(self, state: FlowState, forces: torch.Tensor | None = None) -> None:
         """Raise :class:`SimulationDiverged` if any flow is non-finite or out of range."""
-        rho, ux, uy = moments(state.populations)
+        b = state.batch_size
+        rho, ux, uy = (m.reshape(b, -1) for m in moments(state.populations))
         speed = torch.sqrt(ux * ux + uy * uy)
         per_flow = {
-            "density": (torch.amin(rho, dim=(1, 2)), torch.amax(rho, dim=(1, 2)), DENSITY_RANGE),
-            "velocity": (None, torch.amax(speed, dim=(1, 2)) / self.config.lattice_velocity,
+            "density": (torch.amin(rho, dim=1), torch.amax(rho, dim=1), DENSITY_RANGE),
+            "velocity": (None, torch.amax(speed, dim=1) / self.config.lattice_velocity,
                          (0.0, MAX_LATTICE_SPEED / self.config.lattice_velocity)),
         }
         if forces is not None and forces.numel():
@@ -235,23 +261,8 @@ class CylinderFlow:
         behind the cylinder centre, above the wake axis) breaks the up-down
         symmetry so that shedding saturates within about 30 t*.
         """
-        g = self.geometry
-        x = torch.arange(g.nx, dtype=torch.float64) + 0.5
-        y = torch.arange(g.ny, dtype=torch.float64) + 0.5
-        yy = y.expand(g.nx, g.ny)
-        xx = x[:, None].expand(g.nx, g.ny)
-        ux = torch.as_tensor(g.inflow_velocity(yy.numpy()))
-        uy = torch.zeros_like(ux)
         perturb = (not self.config.symmetric) if perturb is None else perturb
-        if perturb and self.config.perturbation > 0:
-            x0, y0 = g.cylinder_centre[0] + g.n, g.cylinder_centre[1] + 0.25 * g.n
-            r0 = 0.25 * g.n
-            dx, dy = (xx - x0) / r0, (yy - y0) / r0
-            bump = self.config.perturbation * self.config.lattice_velocity * torch.exp(0.5 - 0.5 * (dx * dx + dy * dy))
-            ux, uy = ux - dy * bump, uy + dx * bump
-        solid = torch.as_tensor(g.solid)
-        ux, uy = ux.masked_fill(solid, 0.0), uy.masked_fill(solid, 0.0)
-        f = equilibrium(torch.ones_like(ux)[None], ux[None], uy[None]).to(self.device, self.dtype)
+        f = initial_populations(self.geometry, perturb).to(self.device, self.dtype)
         f = f.expand(batch, -1, -1, -1).contiguous()
         zeros = torch.zeros(batch, dtype=self.dtype, device=self.device)
         return FlowState(f, zeros, torch.zeros(batch, dtype=torch.long, device=self.device))
@@ -292,6 +303,35 @@ class CylinderFlow:
         return CS2 * ((rho[:, stencil.index] * stencil.weight).sum(-1) - 1.0) / u**2
 
 
+def _check_compile(compile) -> None:
+    if not any(compile is mode or (isinstance(mode, str) and compile == mode) for mode in COMPILE_MODES):
+        raise ValueError(f"CylinderFlow.compile: got {compile!r}, allowed: False, True, 'inductor', 'native'")
+
+
+def initial_populations(g: Geometry, perturb: bool) -> torch.Tensor:
+    """Equilibrium populations ``(1, 9, X, Y)`` (float64, CPU) of the start flow on ``g`` (see ``initial_state``).
+
+    A block's cylinder centre is in its own lattice coordinates, so the blocks of a refined grid start
+    from the same physical flow.
+    """
+    config = g.config
+    x = torch.arange(g.nx, dtype=torch.float64) + 0.5
+    y = torch.arange(g.ny, dtype=torch.float64) + 0.5
+    yy = y.expand(g.nx, g.ny)
+    xx = x[:, None].expand(g.nx, g.ny)
+    ux = torch.as_tensor(g.inflow_velocity(yy.numpy()))
+    uy = torch.zeros_like(ux)
+    if perturb and config.perturbation > 0:
+        x0, y0 = g.cylinder_centre[0] + g.n, g.cylinder_centre[1] + 0.25 * g.n  # lattice coordinates of g
+        r0 = 0.25 * g.n
+        dx, dy = (xx - x0) / r0, (yy - y0) / r0
+        bump = config.perturbation * config.lattice_velocity * torch.exp(0.5 - 0.5 * (dx * dx + dy * dy))
+        ux, uy = ux - dy * bump, uy + dx * bump
+    solid = torch.as_tensor(g.solid)
+    ux, uy = ux.masked_fill(solid, 0.0), uy.masked_fill(solid, 0.0)
+    return equilibrium(torch.ones_like(ux)[None], ux[None], uy[None])
+
+
 @dataclass(frozen=True)
 class ProbeStencil:
     """Four nodes and weights per probe; weights on solid nodes are dropped and renormalised.
@@ -304,17 +344,24 @@ class ProbeStencil:
 
     @classmethod
     def build(cls, flow: CylinderFlow, points) -> "ProbeStencil":
-        g = flow.geometry
+        index, weight = cls.build_on(flow.geometry, points, (0.0, flow.geometry.nx / flow.geometry.n))
+        as_t = lambda a, dt: torch.as_tensor(a, dtype=dt, device=flow.device)  # noqa: E731
+        return cls(as_t(index, torch.long), as_t(weight, flow.dtype))
+
+    @staticmethod
+    def build_on(g: Geometry, points, x_range) -> tuple[np.ndarray, np.ndarray]:
+        """Flat node indices and weights ``(P, 4)`` on ``g`` for physical points inside ``x_range``."""
         pts = np.asarray(points, dtype=float).reshape(-1, 2)
         height = g.ny / g.n
-        lx, ly = pts[:, 0] * g.n - 0.5, pts[:, 1] * g.n - 0.5
-        bad = (pts[:, 0] <= 0) | (pts[:, 0] >= g.nx / g.n) | (pts[:, 1] <= 0) | (pts[:, 1] >= height)
+        lx, ly = (pts[:, 0] - g.x_offset) * g.n - 0.5, pts[:, 1] * g.n - 0.5
+        bad = (pts[:, 0] <= x_range[0]) | (pts[:, 0] >= x_range[1]) | (pts[:, 1] <= 0) | (pts[:, 1] >= height)
         xc, yc = g.cylinder_centre
-        bad |= (pts[:, 0] * g.n - xc) ** 2 + (pts[:, 1] * g.n - yc) ** 2 <= g.radius**2
+        bad |= ((lx + 0.5 - xc) ** 2 + (pts[:, 1] * g.n - yc) ** 2 <= g.radius**2) & bool(g.solid.any())
         if bad.any():
             k = int(np.flatnonzero(bad)[0])
             raise ValueError(f"probe {k} at {tuple(pts[k])} lies outside the fluid "
-                             f"(allowed: 0 < x < {g.nx / g.n:g}, 0 < y < {height:g}, outside the cylinder)")
+                             f"(allowed: {x_range[0]:g} < x < {x_range[1]:g}, 0 < y < {height:g}, "
+                             "outside the cylinder)")
         i0 = np.clip(np.floor(lx).astype(int), 0, g.nx - 2)
         j0 = np.clip(np.floor(ly).astype(int), 0, g.ny - 2)
         tx, ty = np.clip(lx - i0, 0, 1), np.clip(ly - j0, 0, 1)
@@ -323,5 +370,4 @@ class ProbeStencil:
         w = np.stack([(1 - tx) * (1 - ty), tx * (1 - ty), (1 - tx) * ty, tx * ty], 1)
         w = w * ~g.solid[ii, jj]
         w = w / w.sum(1, keepdims=True)
-        as_t = lambda a, dt: torch.as_tensor(a, dtype=dt, device=flow.device)  # noqa: E731
-        return cls(as_t(ii * g.ny + jj, torch.long), as_t(w, flow.dtype))
+        return ii * g.ny + jj, w

@@ -57,6 +57,29 @@ class Links:
 
 
 @dataclass(frozen=True)
+class Block:
+    """One full-height block of a refined grid (see ``SolverConfig.refinement_ends``).
+
+    Attributes:
+        start, end: streamwise extent of the block's own cells, D from the inlet.
+        n: its cells per diameter.
+        ghost_left, ghost_right: whether the block has a ghost column beyond that side, filled from
+            the neighbouring block before each step (:mod:`~afc_graph.solver.interface`) instead of
+            an inlet or outlet condition.
+        rows: its nodes wall-normal (twice those of the next coarser block).
+        cylinder: whether the block holds the cylinder (the finest block).
+    """
+
+    start: float
+    end: float
+    n: int
+    rows: int
+    ghost_left: bool
+    ghost_right: bool
+    cylinder: bool
+
+
+@dataclass(frozen=True)
 class Geometry:
     """Discretised problem for one :class:`SolverConfig`.
 
@@ -74,6 +97,9 @@ class Geometry:
         jet_width_deg: the jets' effective angular width: ``config.jet_width_deg``, widened in 1 degree
             steps where fewer than two cylinder links fall inside a jet (a 10 degree jet spans less than
             one cell of arc below about 12 cells/D and could otherwise miss every link).
+        block: the block of a refined grid this geometry discretises (``None``: the whole channel).
+        x_offset: physical x of the left face of node column 0 (negative by one cell where a
+            block has a left ghost column).
     """
 
     config: SolverConfig
@@ -88,6 +114,8 @@ class Geometry:
     q_ref: float
     sponge: np.ndarray
     jet_width_deg: float = 0.0
+    block: Block | None = None
+    x_offset: float = 0.0
 
     @property
     def mirror_symmetric(self) -> bool:
@@ -96,7 +124,7 @@ class Geometry:
 
     def to_physical(self, i, j):
         """Physical coordinates of node indices."""
-        return (np.asarray(i) + 0.5) / self.n, (np.asarray(j) + 0.5) / self.n
+        return self.x_offset + (np.asarray(i) + 0.5) / self.n, (np.asarray(j) + 0.5) / self.n
 
     def inflow_velocity(self, y_lattice: np.ndarray) -> np.ndarray:
         """Parabolic inflow ``6 U y (H - y) / H^2`` in lattice units at lattice heights ``y``."""
@@ -105,44 +133,74 @@ class Geometry:
         return 6.0 * u * y_lattice * (h - y_lattice) / h**2
 
 
-def build_geometry(config: SolverConfig) -> Geometry:
-    n = config.cells_per_diameter
-    nx = round(config.length * n)
-    full_ny = round(config.height * n)
+def build_geometry(config: SolverConfig, block: Block | None = None) -> Geometry:
+    """The lattice geometry of ``config`` on a uniform grid, or of one ``block`` of a refined grid."""
+    n = block.n if block else config.cells_per_diameter
+    if block:
+        ghosts = int(block.ghost_left) + int(block.ghost_right)
+        nx = round((block.end - block.start) * n) + ghosts
+        x_offset = block.start - int(block.ghost_left) / n
+    else:
+        nx, x_offset = round(config.length * n), 0.0
+    if block:
+        ny = block.rows
+    else:
+        ny = round(config.height * n / 2) if config.symmetric else round(config.height * n)
     if config.symmetric:
-        ny = round(config.height * n / 2)
         yc = float(ny)  # the symmetry plane y = ny cuts the cylinder in half
         height = 2 * ny / n
     else:
-        ny = full_ny
         yc = _snap_half(ny / 2 - config.cylinder_offset * n)
         height = ny / n
-    xc = _snap_half(config.cylinder_x * n)
+    xc = _snap_half(config.cylinder_x * n) - x_offset * n
     radius = 0.5 * n
 
     ii, jj = np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij")
     solid = (ii + 0.5 - xc) ** 2 + (jj + 0.5 - yc) ** 2 < radius**2
-    if not config.cylinder:
+    has_cylinder = config.cylinder and (block is None or block.cylinder)
+    if not has_cylinder:
         solid[:] = False
 
     xs = config.length - config.sponge_length
-    xphys = (np.arange(nx) + 0.5) / n
+    xphys = x_offset + (np.arange(nx) + 0.5) / n
     if config.sponge_length:
         sponge = np.clip((xphys - xs) / config.sponge_length, 0.0, 1.0) ** 2
     else:
         sponge = np.zeros(nx)
 
-    geo = Geometry(config, nx, ny, n, (xc, yc), radius, height, solid, None, 0.0, sponge)  # type: ignore[arg-type]
+    geo = Geometry(config, nx, ny, n, (xc, yc), radius, height, solid, None, 0.0, sponge,  # type: ignore[arg-type]
+                   block=block, x_offset=x_offset)
     q_ref = _reference_flux(geo)
     width = config.jet_width_deg
     links = _build_links(geo, width)
-    jets_in_domain = () if not config.cylinder else ((2,) if config.symmetric else (1, 2))
+    jets_in_domain = () if not has_cylinder else ((2,) if config.symmetric else (1, 2))
     while any((links.jet_id == j).sum() < 2 for j in jets_in_domain):
         if width >= 90.0:  # pragma: no cover - cannot happen for a resolved cylinder
             raise ValueError(f"no cylinder links for the jets at {n} cells/D")
         width += 1.0
         links = _build_links(geo, width)
-    return Geometry(config, nx, ny, n, (xc, yc), radius, height, solid, links, q_ref, sponge, width)
+    return Geometry(config, nx, ny, n, (xc, yc), radius, height, solid, links, q_ref, sponge, width, block, x_offset)
+
+
+def blocks(config: SolverConfig) -> list[Block]:
+    """The blocks of a refined grid, finest (upstream) first; one block without ghosts on a uniform grid."""
+    ends = tuple(config.refinement_ends)
+    k = len(ends)
+    coarse = config.coarsest_cells_per_diameter
+    rows = round(config.height * coarse / 2) if config.symmetric else round(config.height * coarse)
+    edges = (0.0, *ends, config.length)
+    return [Block(edges[lv], edges[lv + 1], coarse * 2 ** (k - lv), rows * 2 ** (k - lv), lv > 0, lv < k, lv == 0)
+            for lv in range(k + 1)]
+
+
+def population_shape(config: SolverConfig) -> tuple[int, ...]:
+    """Shape of one flow's populations: ``(9, X, Y)`` on a uniform grid, ``(9, M)`` on a refined one."""
+    if not config.refinement_ends:
+        n = config.cells_per_diameter
+        return (9, round(config.length * n), round(config.height * n / 2) if config.symmetric
+                else round(config.height * n))
+    return (9, sum((round((b.end - b.start) * b.n) + int(b.ghost_left) + int(b.ghost_right)) * b.rows
+                   for b in blocks(config)))
 
 
 def _snap_half(v: float) -> float:
@@ -185,8 +243,11 @@ def _build_links(geo: Geometry, jet_width_deg: float) -> Links:
     def flat(d, i, j):
         return d * xy + i * ny + j
 
+    has_cylinder = cfg.cylinder and (geo.block is None or geo.block.cylinder)
+    inlet = geo.block is None or not geo.block.ghost_left
+
     def inside_cylinder(px, py):
-        return cfg.cylinder and (px - xc) ** 2 + (py - yc) ** 2 < r * r
+        return has_cylinder and (px - xc) ** 2 + (py - yc) ** 2 < r * r
 
     # Only nodes next to the domain's edge or to the cylinder can have links.
     near = np.zeros((nx + 2, ny + 2), dtype=bool)
@@ -222,11 +283,13 @@ def _build_links(geo: Geometry, jet_width_deg: float) -> Links:
             elif sj >= ny:  # symmetry plane: specular reflection
                 mi = si if 0 <= si < nx else i
                 _append(rows, flat(d, i, j), flat(MIRROR_Y[d], mi, j), 1.0, 0, 0.0, 0, 0.0, 0.0, 0.0, False, 0, (0, 0))
-            elif si < 0:  # inlet: moving wall with the parabolic profile at the crossing point
+            elif si < 0 and inlet:  # inlet: moving wall with the parabolic profile at the crossing point
                 u_in = float(geo.inflow_velocity(np.array(py - cy / 2)))
                 b = 2 * W[d] * 3 * cx * u_in
                 _append(rows, flat(d, i, j), flat(OPP[d], i, j), 1.0, 0, 0.0, 0, 0.0, b, 0.0, False, 0, (0, 0))
-            # si >= nx: outlet, handled by the pressure boundary
+            # si >= nx: outlet, handled by the pressure boundary; si < 0 in a block with a left ghost
+            # column: the column nodes are never pulled from beyond the array (their own values are
+            # overwritten by the interface)
     links = Links(
         target=np.array(rows["t"], dtype=np.int64),
         source1=np.array(rows["s1"], dtype=np.int64),

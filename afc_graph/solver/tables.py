@@ -89,7 +89,8 @@ def relaxation_rates(geometry: Geometry) -> tuple[np.ndarray, np.ndarray, np.nda
     ``config.bulk_viscosity_ratio`` times the shear viscosity.
     """
     cfg = geometry.config
-    nu = cfg.viscosity_lattice * (1.0 + (cfg.sponge_viscosity_factor - 1.0) * geometry.sponge)
+    nu = cfg.lattice_velocity * geometry.n / cfg.reynolds  # the grid's own: blocks of a refined grid differ
+    nu = nu * (1.0 + (cfg.sponge_viscosity_factor - 1.0) * geometry.sponge)
     omega_plus = 1.0 / (3.0 * nu + 0.5)
     tau_minus = np.minimum(cfg.trt_magic / (1.0 / omega_plus - 0.5) + 0.5, cfg.trt_max_tau_minus)
     omega_bulk = 1.0 / (3.0 * nu * cfg.bulk_viscosity_ratio + 0.5)
@@ -118,7 +119,10 @@ def build_tables(geometry: Geometry, device, dtype) -> StepTables:
     # instead, the pulled populations are rebuilt and collided again (a small (B, 9, Nb) problem)
     # and written over the bulk result.
     link_node = links.target % xy
-    outlet_node = ((g.nx - 1) * ny + np.arange(ny))[~g.solid[-1]]
+    if g.block is not None and g.block.ghost_right:  # the last column is a ghost column, filled from the next block
+        outlet_node = np.zeros(0, dtype=np.int64)
+    else:
+        outlet_node = ((g.nx - 1) * ny + np.arange(ny))[~g.solid[-1]]
     nodes = np.union1d(link_node, outlet_node)
     nb = nodes.size
     i, j = nodes // ny, nodes % ny

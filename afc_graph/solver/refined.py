@@ -1,0 +1,191 @@
+"""The cylinder flow on a statically refined grid: full-height blocks, each twice as fine as the next.
+
+``CylinderFlow(config)`` builds a :class:`RefinedFlow` when ``config.refinement_ends`` is set. It has
+the interface of :class:`~afc_graph.solver.flow.CylinderFlow`; what differs:
+
+* ``state.populations`` is ``(B, 9, M)``: the blocks' ``(9, X_l, Y_l)`` arrays, finest first, with
+  the nodes of each flattened and the blocks concatenated (``M = sum X_l Y_l``). Use
+  :meth:`RefinedFlow.block_populations` for the arrays, ``macroscopic`` for fields on one grid.
+* one solver step (``config.dt``, the record's sampling) is one step of the coarsest block, that is
+  ``2^k`` steps of the finest block; the forces recorded are their mean over those steps and the jet
+  strength the last one applied.
+* every block is advanced by the backend chosen with ``compile`` (the native kernel runs each
+  block's step); the interfaces (:mod:`~afc_graph.solver.interface`) are torch operations on the
+  ghost columns.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import torch
+
+from . import backends
+from .config import SolverConfig
+from .flow import CylinderFlow, FlowState, ProbeStencil, _check_compile, initial_populations
+from .geometry import Block, Geometry, blocks, build_geometry
+from .interface import Interface
+from .lattice import CS2, MIRROR_Y, moments
+from .tables import build_tables
+
+
+class RefinedFlow(CylinderFlow):
+    """A :class:`CylinderFlow` on the blocks of ``config.refinement_ends`` (see the module docstring).
+
+    Attributes:
+        blocks, geometries: the blocks and their geometries, finest first; ``geometry`` is the finest
+            (it holds the cylinder and the jets).
+        interfaces: the couplings between neighbouring blocks.
+    """
+
+    def __init__(self, config: SolverConfig | None = None, device="cpu", dtype=torch.float32,
+                 compile: bool | str = False):
+        _check_compile(compile)
+        self.config = config
+        self.device = torch.device(device)
+        self.dtype = dtype
+        self.blocks: list[Block] = blocks(config)
+        self.geometries: list[Geometry] = [build_geometry(config, b) for b in self.blocks]
+        self.geometry = g = self.geometries[0]
+        self.nx, self.ny = g.nx, g.ny
+        self.block_tables = [build_tables(geo, self.device, dtype) for geo in self.geometries]
+        self.tables = self.block_tables[0]
+        self._solid = torch.as_tensor(g.solid, dtype=torch.bool, device=self.device)
+        self._force_scale = (2.0 if config.symmetric else 1.0) / (0.5 * config.lattice_velocity**2 * g.n)
+        tau_s = config.jet_time_constant
+        fine_dt = config.lattice_velocity / g.n
+        #: blend per step of the finest block (where the jets are)
+        self._blend = 1.0 if tau_s == 0 else 1.0 - math.exp(-fine_dt / tau_s)
+        self.interfaces = [Interface(a, b, self.device, dtype) for a, b in zip(self.geometries, self.geometries[1:])]
+        self._block_steppers = [backends.create(compile, t, self.device, dtype) for t in self.block_tables]
+        self.stepper = _Blocks(self)
+        self.backend: str = self._block_steppers[0].name
+        self._sizes = [geo.nx * geo.ny for geo in self.geometries]
+        self._offsets = np.concatenate([[0], np.cumsum(self._sizes)]).tolist()
+
+    # ------------------------------------------------------------------ layout
+    @property
+    def population_shape(self) -> tuple[int, ...]:
+        return (9, self._offsets[-1])
+
+    @property
+    def cell_updates_per_step(self) -> int:
+        k = len(self.blocks) - 1
+        return sum(size * 2 ** (k - lv) for lv, size in enumerate(self._sizes))
+
+    def block_populations(self, state: FlowState) -> list[torch.Tensor]:
+        """The blocks' populations ``(B, 9, X_l, Y_l)``, finest first (views of ``state.populations``)."""
+        f = state.populations
+        return [f[:, :, a:a + n].unflatten(2, (geo.nx, geo.ny))
+                for a, n, geo in zip(self._offsets, self._sizes, self.geometries)]
+
+    def _join(self, parts: list[torch.Tensor]) -> torch.Tensor:
+        return torch.cat([p.flatten(2) for p in parts], dim=2)
+
+    def finest(self, state: FlowState) -> torch.Tensor:
+        return self.block_populations(state)[0].contiguous()
+
+    # ------------------------------------------------------------------ states
+    def initial_state(self, batch: int = 1, perturb: bool | None = None) -> FlowState:
+        perturb = (not self.config.symmetric) if perturb is None else perturb
+        parts = [initial_populations(geo, perturb).to(self.device, self.dtype) for geo in self.geometries]
+        for iface, (fine, coarse) in zip(self.interfaces, zip(parts, parts[1:])):
+            iface.refresh(fine, coarse)  # the ghost columns from the neighbours
+        f = self._join(parts).expand(batch, -1, -1).contiguous()
+        zeros = torch.zeros(batch, dtype=self.dtype, device=self.device)
+        return FlowState(f, zeros, torch.zeros(batch, dtype=torch.long, device=self.device))
+
+    def mirror(self, state: FlowState) -> FlowState:
+        if not self.geometry.mirror_symmetric:
+            return super().mirror(state)  # raises the error
+        parts = [p[:, list(MIRROR_Y)].flip(-1) for p in self.block_populations(state)]
+        return replace(state, populations=self._join(parts).contiguous(), jet_strength=-state.jet_strength)
+
+    def macroscopic(self, state: FlowState):
+        """Pressure and velocity on the finest block's resolution over the whole channel, each ``(B, X, Y)``.
+
+        Coarser blocks are repeated onto it (each coarse node covers ``2^l x 2^l`` fine nodes); ghost
+        columns are left out, so ``X = config.length * cells_per_diameter``.
+        """
+        u = self.config.lattice_velocity
+        fields = []
+        for lv, (f, blk) in enumerate(zip(self.block_populations(state), self.blocks)):
+            f = f[:, :, int(blk.ghost_left):f.shape[2] - int(blk.ghost_right)]
+            rho, ux, uy = moments(f)
+            p = CS2 * (rho - 1.0) / u**2
+            if lv == 0:
+                fluid = ~self._solid[: f.shape[2]]
+                p, ux, uy = p * fluid, ux * fluid, uy * fluid
+            r = 2**lv
+            fields.append([q.repeat_interleave(r, 1).repeat_interleave(r, 2) / (1 if k == 0 else u)
+                           for k, q in enumerate((p, ux, uy))])
+        return tuple(torch.cat([fl[k] for fl in fields], dim=1) for k in range(3))
+
+    # ------------------------------------------------------------------ probes
+    def probe_stencil(self, points) -> ProbeStencil:
+        """Bilinear stencils on whichever block holds each point (indices into the flat ``(M,)`` nodes)."""
+        pts = np.asarray(points, dtype=float).reshape(-1, 2)
+        index, weight = np.zeros((len(pts), 4), dtype=np.int64), np.zeros((len(pts), 4))
+        for k, point in enumerate(pts):
+            lv = next((i for i, b in enumerate(self.blocks) if point[0] < b.end), len(self.blocks) - 1)
+            sub = ProbeStencil.build_on(self.geometries[lv], point[None], (0.0, self.config.length))
+            index[k] = sub[0][0] + self._offsets[lv]
+            weight[k] = sub[1][0]
+        as_t = lambda a, dt: torch.as_tensor(a, dtype=dt, device=self.device)  # noqa: E731
+        return ProbeStencil(as_t(index, torch.long), as_t(weight, self.dtype))
+
+    def probe_pressure(self, state: FlowState, stencil: ProbeStencil) -> torch.Tensor:
+        rho = state.populations.sum(1)
+        u = self.config.lattice_velocity
+        return CS2 * ((rho[:, stencil.index] * stencil.weight).sum(-1) - 1.0) / u**2
+
+
+class _Blocks(backends.Backend):
+    """Advances every block of a :class:`RefinedFlow` (the ``stepper`` its ``advance`` calls)."""
+
+    name = "blocks"
+
+    def __init__(self, flow: RefinedFlow):
+        self.flow = flow
+        self.device, self.dtype = flow.device, flow.dtype
+
+    def advance(self, populations, strength, command, n_steps, blend):
+        flow = self.flow
+        b = populations.shape[0]
+        parts = [p.clone(memory_format=torch.contiguous_format)
+                 for p in flow.block_populations(FlowState(populations, strength, strength))]
+        top = len(parts) - 1
+        per = 2**top
+        forces, strengths = [], []
+        q = strength
+        idle = populations.new_zeros(b)
+        for _ in range(n_steps):
+            q = self._step(top, parts, q, command, blend, forces, strengths, idle)
+        for iface, lv in zip(flow.interfaces, range(top)):
+            iface.refresh(parts[lv], parts[lv + 1])
+        force = torch.stack(forces, dim=1).unflatten(1, (n_steps, per)).mean(2)
+        applied = torch.stack(strengths, dim=1)[:, per - 1::per]
+        return flow._join(parts), q, force, applied
+
+    def _step(self, lv, parts, q, command, blend, forces, strengths, idle):
+        """One step of block ``lv`` and the ``2^lv`` steps of the finer blocks that go with it."""
+        flow = self.flow
+        if lv > 0:
+            iface = flow.interfaces[lv - 1]
+            ghosts = iface.to_fine(parts[lv])
+            sent = []
+            for sub in range(2):
+                iface.fill_fine(parts[lv - 1], ghosts[sub], sub)
+                sent.append(iface.leaving_fine(parts[lv - 1]))
+                q = self._step(lv - 1, parts, q, command, blend, forces, strengths, idle)
+            iface.fill_coarse(parts[lv], sent)
+        stepper = flow._block_steppers[lv]
+        if lv == 0:
+            parts[0], q, force, applied = stepper.advance(parts[0], q, command, 1, blend)
+            forces.append(force[:, 0])
+            strengths.append(applied[:, 0])
+        else:
+            parts[lv] = stepper.advance(parts[lv], idle, idle, 1, 0.0)[0]
+        return q

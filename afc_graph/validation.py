@@ -184,7 +184,7 @@ def validate(resolution: int, t_end: float = 70.0, window: float = 20.0, device=
     result = {
         "cells_per_diameter": resolution,
         "lattice_velocity": config.lattice_velocity,
-        "nodes": int(np.prod(flow.population_shape[1:])),
+        "nodes": int(np.prod(flow.population_shape)) // 9,
         "t_end": t_end,
         "window": window,
         **{k: bank.uncontrolled[k] for k in ("mean_cd", "cd_max", "cd_amplitude", "cl_max", "cl_amplitude",

@@ -2,10 +2,12 @@
 
 For each configuration (``NAME=FIELD:VALUE,FIELD:VALUE``; defaults: the uniform grids 10, 20, 30, 40
 cells/D at the default lattice velocity and bulk viscosity) this runs ``afc-graph validate --jets 0.05``
-(uncontrolled, symmetric and jet-response cases, jet flux) and a one-thread throughput measurement
-on the native kernel, and prints one JSON line with the relative errors against the references, the
-jet-response errors against the converged jet reference (``validation.JET_REFERENCE``), the drag's
-ringing and the cost. ``--plot FILE`` draws the frontier from the JSON lines of ``--results`` files.
+(uncontrolled, symmetric and jet-response cases, jet flux) and one-thread throughput measurements on
+the native kernel (one flow, and a batch of 16 as the RL envs run), and prints one JSON line with the
+relative errors against the references, the jet-response errors against the converged jet reference
+(``validation.JET_REFERENCE``), the drag's ringing and the cost. A list value is written in brackets:
+``r40=cells_per_diameter:40,refinement_ends:[3.5,7.0]``. ``--plot FILE`` draws the frontier from the JSON
+lines of ``--results`` files.
 
     python benchmarks/accuracy_cost.py --configs n10=cells_per_diameter:10 n20=cells_per_diameter:20 > results.jsonl
     python benchmarks/accuracy_cost.py --results benchmarks/results/accuracy_cost.jsonl --plot docs/figures/frontier.png
@@ -15,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import sys
 import time
 from pathlib import Path
@@ -33,7 +36,8 @@ def parse_config(text: str) -> tuple[str, dict]:
     name, sep, body = text.partition("=")
     if not sep or not name:
         raise argparse.ArgumentTypeError(f"expected NAME=FIELD:VALUE,..., got {text!r}")
-    return name, dict(parse_override(item.replace(":", "=", 1)) for item in body.split(",") if item)
+    items = re.split(r",(?![^\[]*\])", body)  # commas inside [...] belong to a list value
+    return name, dict(parse_override(item.replace(":", "=", 1)) for item in items if item)
 
 
 def run(name: str, overrides: dict, steps: int, repeats: int) -> dict:
@@ -43,10 +47,13 @@ def run(name: str, overrides: dict, steps: int, repeats: int) -> dict:
     result, _ = validation.validate(n, jets=0.05, compile=True, overrides=overrides)
     speed = measure(n, 1, "native", steps, repeats, overrides=overrides,
                     lattice_velocity=result["lattice_velocity"])
+    batched = measure(n, 16, "native", max(steps // 8, 10), repeats, overrides=overrides,
+                      lattice_velocity=result["lattice_velocity"])
     return {"bench": "accuracy_cost", "name": name, "cells_per_diameter": n, "set": overrides,
             "errors": validation.relative_errors(result), "cd_ringing_rms": result["cd_ringing_rms"],
             "cd_max": result["cd_max"],
             "cl_max": result["cl_max"], "cpu_s_per_env_tstar": speed["cpu_s_per_env_tstar"],
+            "cpu_s_per_env_tstar_batch16": batched["cpu_s_per_env_tstar"],
             "nodes": speed["nodes"], "validate_wall_s": round(time.perf_counter() - wall0, 1), "result": result}
 
 

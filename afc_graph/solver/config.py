@@ -173,14 +173,29 @@ class SolverConfig:
         _check(ok, "refinement_ends", allowed, ends)
 
     @property
+    def block_ends(self) -> tuple:
+        """The refinement levels the grid uses: ``refinement_ends``, less the coarsest levels whose blocks would
+        not have whole rows across the channel (``height * n`` cells; ``height * n / 2`` in the symmetric half
+        channel). Such a block would change the channel height; the level above it then reaches the outlet.
+        Example: 40 cells/D with ends ``[3.5, 7]`` has blocks of 40, 20 and 10 cells/D (41 rows), but its
+        symmetric twin only 40 and 20 (2.05 * 10 = 20.5 rows would not do)."""
+        ends = self.refinement_ends
+        h = self.height / 2 if self.symmetric else self.height
+        for k in range(len(ends), -1, -1):
+            rows = h * self.cells_per_diameter / 2**k
+            if abs(rows - round(rows)) < 1e-9:
+                return ends[:k]
+        return ends  # no level has whole rows: the coarsest rounds them, as a uniform grid does
+
+    @property
     def levels(self) -> int:
-        """Number of grid blocks (1 + the number of refinement levels)."""
-        return 1 + len(self.refinement_ends)
+        """Number of grid blocks (1 + the number of refinement levels in use, see ``block_ends``)."""
+        return 1 + len(self.block_ends)
 
     @property
     def coarsest_cells_per_diameter(self) -> int:
         """Resolution of the coarsest block (``cells_per_diameter`` on a uniform grid)."""
-        return self.cells_per_diameter // 2 ** len(self.refinement_ends)
+        return self.cells_per_diameter // 2 ** len(self.block_ends)
 
     @property
     def viscosity_lattice(self) -> float:

@@ -127,7 +127,7 @@ class CylinderFlow:
     """
 
     def __new__(cls, config: SolverConfig | None = None, *args, **kwargs):
-        if cls is CylinderFlow and config is not None and config.refinement_ends:
+        if cls is CylinderFlow and config is not None and config.block_ends:
             from .refined import RefinedFlow  # a refined grid: the same interface over several blocks
 
             return super().__new__(RefinedFlow)
@@ -155,7 +155,7 @@ class CylinderFlow:
 
     @property
     def population_shape(self) -> tuple[int, ...]:
-        """Shape of one flow's populations: ``(9, X, Y)`` (``(9, M)`` on a refined grid)."""
+        """Shape of one flow's populations: ``(9, X, Y)`` (``(S,)`` on a refined grid, see :mod:`.refined`)."""
         return (9, self.nx, self.ny)
 
     @property
@@ -166,7 +166,7 @@ class CylinderFlow:
     @property
     def substeps(self) -> int:
         """Steps of the finest grid (block) per solver step: 1 (``2^k`` on a grid with ``k`` refinement levels)."""
-        return 2 ** len(self.config.refinement_ends)
+        return 2 ** len(self.config.block_ends)
 
     def finest(self, state: FlowState) -> torch.Tensor:
         """The populations ``(B, 9, X, Y)`` of the grid (block) that holds the cylinder: ``self.geometry``'s."""

@@ -184,7 +184,7 @@ def build_geometry(config: SolverConfig, block: Block | None = None) -> Geometry
 
 def blocks(config: SolverConfig) -> list[Block]:
     """The blocks of a refined grid, finest (upstream) first; one block without ghosts on a uniform grid."""
-    ends = tuple(config.refinement_ends)
+    ends = tuple(config.block_ends)
     k = len(ends)
     coarse = config.coarsest_cells_per_diameter
     rows = round(config.height * coarse / 2) if config.symmetric else round(config.height * coarse)
@@ -194,13 +194,13 @@ def blocks(config: SolverConfig) -> list[Block]:
 
 
 def population_shape(config: SolverConfig) -> tuple[int, ...]:
-    """Shape of one flow's populations: ``(9, X, Y)`` on a uniform grid, ``(9, M)`` on a refined one."""
-    if not config.refinement_ends:
+    """Shape of one flow's populations: ``(9, X, Y)`` on a uniform grid, ``(S,)`` on a refined one (all blocks)."""
+    if not config.block_ends:
         n = config.cells_per_diameter
         return (9, round(config.length * n), round(config.height * n / 2) if config.symmetric
                 else round(config.height * n))
-    return (9, sum((round((b.end - b.start) * b.n) + int(b.ghost_left) + int(b.ghost_right)) * b.rows
-                   for b in blocks(config)))
+    return (9 * sum((round((b.end - b.start) * b.n) + int(b.ghost_left) + int(b.ghost_right)) * b.rows
+                    for b in blocks(config)),)
 
 
 def _snap_half(v: float) -> float:

@@ -67,6 +67,7 @@ class Interface:
             raise InterfaceError(f"blocks of {fine.n} and {coarse.n} cells/D with {yf} and {yc} rows do not pair up "
                                  "(need twice the resolution and twice the rows)")
         self.yf, self.yc = yf, yc
+        self._shapes = (fine.nx, coarse.nx)
         as_t = lambda a, dt=torch.long: torch.as_tensor(np.asarray(a), dtype=dt, device=device)  # noqa: E731
         self._prolong = as_t(_reconstruction(yc), dtype)  # (Yf, Yc)
         self._restrict_rows = as_t(_restriction(yc), dtype)  # (Yc, Yf)
@@ -97,11 +98,50 @@ class Interface:
                         corners_out[sub].add((MIRROR_X[d], r))
         if corners != corners_out:  # pragma: no cover - a property of the construction
             raise AssertionError(f"interface corners do not pair up: {corners} vs {corners_out}")
+        if fine.config.symmetric:
+            # At the symmetry plane the mirror links of the fine block's last column and of the coarse
+            # block's first column read the ghost's populations 6 and 5 of the top row: those get the
+            # reconstruction and the mean of the fine populations there (the balance is not exact at
+            # this one corner).
+            for sub in (0, 1):
+                into_fine[sub].append((6 * yf + yf - 1, 6 * yf + yf - 1))
+                into_coarse[sub].extend([(5 * yf + yf - 2, 5 * yc + yc - 1), (5 * yf + yf - 1, 5 * yc + yc - 1)])
         self._into_fine = [(as_t([a for a, _ in e]), as_t([b for _, b in e])) for e in into_fine]
         self._into_coarse = [(as_t([a for a, _ in e]), as_t([b for _, b in e])) for e in into_coarse]
         self._coarse_slots = torch.unique(torch.cat([b for _, b in self._into_coarse]))
         self._corners = [(as_t([d * yf + r for d, r in sorted(c)]), as_t([MIRROR_X[d] * yf + r for d, r in sorted(c)]))
                          for c in corners]
+
+    def native_tables(self) -> dict[str, np.ndarray]:
+        """The coupling as the native kernel's ``Coupling`` arrays: flat indices into the blocks' ``(9, X, Y)``."""
+        xf, xc = self._shapes
+        yf, yc = self.yf, self.yc
+        fine_col = lambda i, col: (i // yf) * xf * yf + col * yf + i % yf  # noqa: E731  column-flat -> block-flat
+        coarse_col = lambda i, col: (i // yc) * xc * yc + col * yc + i % yc  # noqa: E731
+        prolong = self._prolong.cpu().double().numpy()
+        out = {"n_into0": len(self._into_fine[0][0]), "n_corner0": len(self._corners[0][0]),
+               "n_gather0": len(self._into_coarse[0][0])}
+        to, taps, weights = [], [], []
+        for dest, source in self._into_fine:
+            for t, src in zip(dest.tolist(), source.tolist()):
+                d, rho = divmod(src, yf)
+                cols = np.flatnonzero(prolong[rho])
+                assert cols.size <= 3
+                to.append(fine_col(t, xf - 1))
+                taps.append([coarse_col(d * yc + j, 1) for j in cols] + [0] * (3 - cols.size))
+                weights.append(list(prolong[rho, cols]) + [0.0] * (3 - cols.size))
+        out.update(into_to=np.array(to, dtype=np.int64), into_tap=np.array(taps, dtype=np.int64).reshape(-1),
+                   into_w=np.array(weights).reshape(-1))
+        out["corner_to"] = np.array([fine_col(t, xf - 1) for dest, _ in self._corners for t in dest.tolist()],
+                                    dtype=np.int64)
+        out["corner_src"] = np.array([fine_col(t, xf - 2) for _, src in self._corners for t in src.tolist()],
+                                     dtype=np.int64)
+        out["gather_src"] = np.array([fine_col(t, xf - 2) for src, _ in self._into_coarse for t in src.tolist()],
+                                     dtype=np.int64)
+        out["gather_to"] = np.array([coarse_col(t, 0) for _, dest in self._into_coarse for t in dest.tolist()],
+                                    dtype=np.int64)
+        out["slots"] = np.array([coarse_col(t, 0) for t in self._coarse_slots.tolist()], dtype=np.int64)
+        return out
 
     # ------------------------------------------------------------------ coarse to fine
     def to_fine(self, coarse: torch.Tensor) -> list[torch.Tensor]:

@@ -3,9 +3,9 @@
 ``CylinderFlow(config)`` builds a :class:`RefinedFlow` when ``config.refinement_ends`` is set. It has
 the interface of :class:`~afc_graph.solver.flow.CylinderFlow`; what differs:
 
-* ``state.populations`` is ``(B, 9, M)``: the blocks' ``(9, X_l, Y_l)`` arrays, finest first, with
-  the nodes of each flattened and the blocks concatenated (``M = sum X_l Y_l``). Use
-  :meth:`RefinedFlow.block_populations` for the arrays, ``macroscopic`` for fields on one grid.
+* ``state.populations`` is ``(B, S)``: each flow's blocks' ``(9, X_l, Y_l)`` arrays, finest first,
+  flattened one after the other (``S = 9 sum X_l Y_l``). Use :meth:`RefinedFlow.block_populations`
+  for the arrays, ``macroscopic`` for fields on one grid.
 * one solver step (``config.dt``, the record's sampling) is one step of the coarsest block, that is
   ``2^k`` steps of the finest block; the forces recorded are their mean over those steps and the jet
   strength the last one applied.
@@ -24,7 +24,7 @@ import torch
 
 from . import backends
 from .config import SolverConfig
-from .flow import CylinderFlow, FlowState, ProbeStencil, _check_compile, initial_populations
+from .flow import CylinderFlow, FlowState, ProbeStencil, SimulationDiverged, _check_compile, initial_populations
 from .geometry import Block, Geometry, blocks, build_geometry
 from .interface import Interface
 from .lattice import CS2, MIRROR_Y, moments
@@ -60,15 +60,21 @@ class RefinedFlow(CylinderFlow):
         self._blend = 1.0 if tau_s == 0 else 1.0 - math.exp(-fine_dt / tau_s)
         self.interfaces = [Interface(a, b, self.device, dtype) for a, b in zip(self.geometries, self.geometries[1:])]
         self._block_steppers = [backends.create(compile, t, self.device, dtype) for t in self.block_tables]
-        self.stepper = _Blocks(self)
         self.backend: str = self._block_steppers[0].name
-        self._sizes = [geo.nx * geo.ny for geo in self.geometries]
-        self._offsets = np.concatenate([[0], np.cumsum(self._sizes)]).tolist()
+        self._sizes = [geo.nx * geo.ny for geo in self.geometries]  # nodes per block
+        self._offsets = np.concatenate([[0], np.cumsum(self._sizes)]).tolist()  # node offsets of the blocks
+        if all(s.name == "native" for s in self._block_steppers):  # the whole step in the kernel
+            from .backends.native import NativeBlocks
+
+            self.stepper = NativeBlocks(self._block_steppers, [i.native_tables() for i in self.interfaces],
+                                        [9 * a for a in self._offsets[:-1]], 9 * self._offsets[-1], dtype)
+        else:
+            self.stepper = _Blocks(self)
 
     # ------------------------------------------------------------------ layout
     @property
     def population_shape(self) -> tuple[int, ...]:
-        return (9, self._offsets[-1])
+        return (9 * self._offsets[-1],)
 
     @property
     def cell_updates_per_step(self) -> int:
@@ -78,14 +84,42 @@ class RefinedFlow(CylinderFlow):
     def block_populations(self, state: FlowState) -> list[torch.Tensor]:
         """The blocks' populations ``(B, 9, X_l, Y_l)``, finest first (views of ``state.populations``)."""
         f = state.populations
-        return [f[:, :, a:a + n].unflatten(2, (geo.nx, geo.ny))
+        return [f[:, 9 * a:9 * (a + n)].unflatten(1, (9, geo.nx, geo.ny))
                 for a, n, geo in zip(self._offsets, self._sizes, self.geometries)]
 
     def _join(self, parts: list[torch.Tensor]) -> torch.Tensor:
-        return torch.cat([p.flatten(2) for p in parts], dim=2)
+        return torch.cat([p.flatten(1) for p in parts], dim=1)
+
+    def _density(self, state: FlowState) -> torch.Tensor:
+        """Density ``(B, M)`` of every node of every block (ghost columns included), in block order."""
+        return torch.cat([p.sum(1).flatten(1) for p in self.block_populations(state)], dim=1)
+
+    def check(self, state: FlowState, forces: torch.Tensor | None = None) -> None:
+        """Raise :class:`SimulationDiverged` if any flow is non-finite or out of range in any block."""
+        parts = self.block_populations(state)
+        nodes = torch.cat([p.flatten(2) for p in parts], dim=2)  # (B, 9, M)
+        super().check(FlowState(nodes, state.jet_strength, state.step), forces)
 
     def finest(self, state: FlowState) -> torch.Tensor:
         return self.block_populations(state)[0].contiguous()
+
+    def advance(self, state: FlowState, command: torch.Tensor, n_steps: int, check: bool = True):
+        new, record = super().advance(state, command, n_steps, check=False)
+        if int(n_steps) > 0:  # (with no step, new holds the caller's tensor)
+            self._refresh(new.populations)
+        if check:
+            try:
+                self.check(new, torch.stack([record.drag, record.lift], dim=-1))
+            except SimulationDiverged as exc:
+                raise self._first_bad_step(state, torch.as_tensor(command, dtype=self.dtype, device=self.device)
+                                           .reshape(-1).expand(state.batch_size), int(n_steps), exc) from None
+        return new, record
+
+    def _refresh(self, populations: torch.Tensor) -> None:
+        """The ghost columns set to plausible states (in place): see :meth:`Interface.refresh`."""
+        parts = self.block_populations(FlowState(populations, populations, populations))
+        for iface, (fine, coarse) in zip(self.interfaces, zip(parts, parts[1:])):
+            iface.refresh(fine, coarse)
 
     # ------------------------------------------------------------------ states
     def initial_state(self, batch: int = 1, perturb: bool | None = None) -> FlowState:
@@ -93,7 +127,7 @@ class RefinedFlow(CylinderFlow):
         parts = [initial_populations(geo, perturb).to(self.device, self.dtype) for geo in self.geometries]
         for iface, (fine, coarse) in zip(self.interfaces, zip(parts, parts[1:])):
             iface.refresh(fine, coarse)  # the ghost columns from the neighbours
-        f = self._join(parts).expand(batch, -1, -1).contiguous()
+        f = self._join(parts).expand(batch, -1).contiguous()
         zeros = torch.zeros(batch, dtype=self.dtype, device=self.device)
         return FlowState(f, zeros, torch.zeros(batch, dtype=torch.long, device=self.device))
 
@@ -137,7 +171,7 @@ class RefinedFlow(CylinderFlow):
         return ProbeStencil(as_t(index, torch.long), as_t(weight, self.dtype))
 
     def probe_pressure(self, state: FlowState, stencil: ProbeStencil) -> torch.Tensor:
-        rho = state.populations.sum(1)
+        rho = self._density(state)
         u = self.config.lattice_velocity
         return CS2 * ((rho[:, stencil.index] * stencil.weight).sum(-1) - 1.0) / u**2
 
@@ -156,6 +190,7 @@ class _Blocks(backends.Backend):
         b = populations.shape[0]
         parts = [p.clone(memory_format=torch.contiguous_format)
                  for p in flow.block_populations(FlowState(populations, strength, strength))]
+        self._spare = [torch.empty_like(p) for p in parts]  # each block's result buffer (ping-pong)
         top = len(parts) - 1
         per = 2**top
         forces, strengths = [], []
@@ -163,8 +198,6 @@ class _Blocks(backends.Backend):
         idle = populations.new_zeros(b)
         for _ in range(n_steps):
             q = self._step(top, parts, q, command, blend, forces, strengths, idle)
-        for iface, lv in zip(flow.interfaces, range(top)):
-            iface.refresh(parts[lv], parts[lv + 1])
         force = torch.stack(forces, dim=1).unflatten(1, (n_steps, per)).mean(2)
         applied = torch.stack(strengths, dim=1)[:, per - 1::per]
         return flow._join(parts), q, force, applied
@@ -182,10 +215,13 @@ class _Blocks(backends.Backend):
                 q = self._step(lv - 1, parts, q, command, blend, forces, strengths, idle)
             iface.fill_coarse(parts[lv], sent)
         stepper = flow._block_steppers[lv]
+        before = parts[lv]
         if lv == 0:
-            parts[0], q, force, applied = stepper.advance(parts[0], q, command, 1, blend)
+            parts[0], q, force, applied = stepper.advance(before, q, command, 1, blend, out=self._spare[0])
             forces.append(force[:, 0])
             strengths.append(applied[:, 0])
         else:
-            parts[lv] = stepper.advance(parts[lv], idle, idle, 1, 0.0)[0]
+            parts[lv] = stepper.advance(before, idle, idle, 1, 0.0, out=self._spare[lv])[0]
+        if parts[lv] is self._spare[lv]:
+            self._spare[lv] = before  # read by nobody any more: the next step's buffer
         return q

@@ -29,6 +29,10 @@ def test_blocks_halve_the_resolution_and_double_the_time_step():
     assert cfg.dt == pytest.approx(0.03 / 10)
     assert cfg.to_dict()["refinement_ends"] == [5.0, 9.0]
     assert "refinement_ends" not in SolverConfig().to_dict()  # uniform keys (and cache names) unchanged
+    # blocks keep whole rows across the channel: the symmetric half channel (2.05 D) cannot have 10 cells/D
+    twin = SolverConfig(cells_per_diameter=40, refinement_ends=[5.0, 9.0], symmetric=True)
+    assert twin.block_ends == (5.0,) and twin.dt == pytest.approx(0.03 / 20)
+    assert [(b.n, b.rows) for b in blocks(twin)] == [(40, 82), (20, 41)]
     flow = CylinderFlow(SolverConfig(cells_per_diameter=8, refinement_ends=[4.0], **SHORT))
     assert isinstance(flow, RefinedFlow) and flow.substeps == 2
     assert flow.population_shape == population_shape(flow.config)
@@ -48,8 +52,8 @@ def test_a_resolution_that_does_not_halve_names_the_field(n, ends):
 
 
 def _interface(n=16, symmetric=False):
-    flow = CylinderFlow(SolverConfig(cells_per_diameter=n, refinement_ends=[4.0], symmetric=symmetric, **SHORT),
-                        dtype=torch.float64)
+    flow = CylinderFlow(SolverConfig(cells_per_diameter=n, refinement_ends=[4.0], symmetric=symmetric, height=4.0,
+                                     **SHORT), dtype=torch.float64)
     return flow, flow.interfaces[0]
 
 
@@ -134,16 +138,20 @@ def test_poiseuille_flow_crosses_the_interfaces_unchanged():
     assert max(float(b.max()) for b in refined) < 0.03
 
 
-def test_native_equals_the_torch_path_on_a_refined_grid():
-    cfg = SolverConfig(cells_per_diameter=16, refinement_ends=[4.0], **SHORT)
+@pytest.mark.parametrize("kw", [dict(refinement_ends=[4.0]), dict(refinement_ends=[3.5, 6.0]),
+                                dict(refinement_ends=[4.0], symmetric=True, height=4.0)])
+def test_native_equals_the_torch_path_on_a_refined_grid(kw):
+    """The kernel runs the whole refined step (blocks and interfaces, flow by flow); the torch path
+    runs each block's step and the interfaces in torch: the same to round-off."""
+    cfg = SolverConfig(cells_per_diameter=16, **kw, **SHORT)
     eager = CylinderFlow(cfg, dtype=torch.float64)
     fast = CylinderFlow(cfg, dtype=torch.float64, compile="native")
-    assert fast.backend == "native" and eager.backend == "eager"
+    assert fast.backend == "native" and eager.backend == "eager" and cfg.levels == 1 + len(kw["refinement_ends"])
     state = _perturbed(eager, 2)
     before = state.populations.clone()
     command = torch.tensor([0.05, -0.03], dtype=torch.float64)
-    a, ra = eager.advance(state, command, 12)
-    b, rb = fast.advance(state, command, 12)
+    a, ra = eager.advance(state, command, 40)
+    b, rb = fast.advance(state, command, 40)
     assert torch.equal(state.populations, before)
     assert float((a.populations - b.populations).abs().max()) < 1e-12
     torch.testing.assert_close(rb.drag, ra.drag, rtol=0, atol=1e-10)

@@ -53,10 +53,12 @@ class Backend:
         self.tables, self.device, self.dtype = tables, device, dtype
 
     def advance(self, populations: torch.Tensor, strength: torch.Tensor, command: torch.Tensor, n_steps: int,
-                blend: float):
+                blend: float, out: torch.Tensor | None = None):
         """``n_steps`` (>= 1) steps of every flow, the jet strength relaxed toward ``command`` each step.
 
         ``populations (B, 9, X, Y)``, ``strength (B,)``, ``command (B,)``; the inputs are not modified.
+        ``out``: a buffer like ``populations`` that a backend may fill with the result of a one-step call
+        instead of allocating one (it may also ignore it).
         Returns the new populations, the final strengths ``(B,)``, the forces ``(B, n_steps, 2)`` in
         lattice units and the applied strengths ``(B, n_steps)``.
         """
@@ -102,7 +104,7 @@ class TorchLoop(Backend):
     def step(self, f: torch.Tensor, q1: torch.Tensor):
         raise NotImplementedError
 
-    def advance(self, populations, strength, command, n_steps, blend):
+    def advance(self, populations, strength, command, n_steps, blend, out=None):
         f, q = populations, strength
         # Preallocated records: keeping one small tensor per step alive between the freed
         # population buffers fragments the heap (RSS grew by about a population array per

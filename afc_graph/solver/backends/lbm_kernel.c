@@ -223,3 +223,103 @@ int64_t CAT(lbm_advance, SUFFIX)(const Tables *t, int64_t batch, int64_t n_steps
     }
     return (n_steps - 1) % 2;
 }
+
+/* ---------------------------------------------------------------------------------------------
+ * Refined grids (afc_graph/solver/refined.py, interface.py): blocks, finest first, each with its own
+ * Tables; one flow's populations are the blocks' (9, X, Y) arrays one after the other. Coupling k
+ * joins block k (fine, ghost column on its right) and block k + 1 (coarse, ghost column on its
+ * left); every index in it is flat in the (9, X, Y) array of the block it addresses. Entries of the
+ * two fine sub-steps are stored one after the other: the first n_*0 belong to sub-step 0.
+ */
+typedef struct {
+    int64_t n_into0, n_into;         /* fine ghost populations from the coarse first column */
+    const int64_t *into_to;          /* (n_into) in the fine block */
+    const int64_t *into_tap;         /* (3 n_into) in the coarse block: the reconstruction's taps */
+    const REAL *into_w;              /* (3 n_into) their weights */
+    int64_t n_corner0, n_corner;     /* corner populations exchanged inside the fine block */
+    const int64_t *corner_to, *corner_src;
+    int64_t n_gather0, n_gather;     /* fine populations leaving into the coarse ghost column */
+    const int64_t *gather_src;       /* in the fine block */
+    const int64_t *gather_to;        /* in the coarse block */
+    int64_t n_slots;
+    const int64_t *slots;            /* the coarse ghost populations that the gathers fill */
+} Coupling;
+
+typedef struct {
+    const Tables *const *tables;
+    const Coupling *const *coupling;
+    REAL *cur[8], *other[8];
+    REAL q, cmd, blend, force[2];
+    int64_t steps0;                  /* finest steps so far in this solver step */
+} Refined;
+
+static void refined_step(Refined *r, int64_t lv) {
+    if (lv > 0) {
+        const Coupling *c = r->coupling[lv - 1];
+        REAL *coarse = r->cur[lv];
+        for (int64_t s = 0; s < c->n_slots; ++s) coarse[c->slots[s]] = 0;
+        for (int sub = 0; sub < 2; ++sub) {
+            REAL *fine = r->cur[lv - 1];
+            const int64_t i0 = sub ? c->n_into0 : 0, i1 = sub ? c->n_into : c->n_into0;
+            for (int64_t e = i0; e < i1; ++e) {
+                const int64_t *tap = c->into_tap + 3 * e;
+                const REAL *w = c->into_w + 3 * e;
+                fine[c->into_to[e]] = w[0] * coarse[tap[0]] + w[1] * coarse[tap[1]] + w[2] * coarse[tap[2]];
+            }
+            const int64_t k0 = sub ? c->n_corner0 : 0, k1 = sub ? c->n_corner : c->n_corner0;
+            for (int64_t e = k0; e < k1; ++e) fine[c->corner_to[e]] = fine[c->corner_src[e]];
+            const int64_t g0 = sub ? c->n_gather0 : 0, g1 = sub ? c->n_gather : c->n_gather0;
+            for (int64_t e = g0; e < g1; ++e) coarse[c->gather_to[e]] += (REAL)0.25 * fine[c->gather_src[e]];
+            refined_step(r, lv - 1);
+        }
+    }
+    REAL *src = r->cur[lv], *dst = r->other[lv];
+    if (lv == 0) {
+        REAL force[2];
+        r->q = r->q + r->blend * (r->cmd - r->q);
+        step_flow(r->tables[0], src, dst, r->q, force);
+        r->force[0] += force[0];
+        r->force[1] += force[1];
+        r->steps0 += 1;
+    } else {
+        REAL unused[2];
+        step_flow(r->tables[lv], src, dst, 0, unused);
+    }
+    r->cur[lv] = dst;
+    r->other[lv] = src;
+}
+
+/* Advance B flows n_steps steps of the coarsest block (2^(levels-1) steps of the finest), flow by
+ * flow. f_in (B, S) is not written; the result is in buf_a, buf_b is scratch (both (B, S)).
+ * offsets (levels): where each block starts in a flow's S populations. Forces (B, n_steps, 2) are
+ * the mean over the finest steps of each solver step, strengths (B, n_steps) the last applied. */
+void CAT(lbm_refined_advance, SUFFIX)(const Tables *const *tables, const Coupling *const *coupling, int64_t levels,
+                                      const int64_t *offsets, int64_t size, int64_t batch, int64_t n_steps,
+                                      const REAL *f_in, REAL *buf_a, REAL *buf_b, REAL *strength,
+                                      const REAL *command, REAL blend, REAL *forces, REAL *strengths) {
+    for (int64_t b = 0; b < batch; ++b) {
+        REAL *a = buf_a + b * size, *o = buf_b + b * size;
+        const REAL *in = f_in + b * size;
+        for (int64_t i = 0; i < size; ++i) a[i] = in[i];
+        Refined r = {tables, coupling, {0}, {0}, strength[b], command[b], blend, {0, 0}, 0};
+        for (int64_t lv = 0; lv < levels; ++lv) {
+            r.cur[lv] = a + offsets[lv];
+            r.other[lv] = o + offsets[lv];
+        }
+        for (int64_t k = 0; k < n_steps; ++k) {
+            r.force[0] = r.force[1] = 0;
+            r.steps0 = 0;
+            refined_step(&r, levels - 1);
+            forces[2 * (b * n_steps + k)] = r.force[0] / (REAL)r.steps0;
+            forces[2 * (b * n_steps + k) + 1] = r.force[1] / (REAL)r.steps0;
+            strengths[b * n_steps + k] = r.q;
+        }
+        for (int64_t lv = 0; lv < levels; ++lv) {  /* every block's result into buf_a */
+            if (r.cur[lv] != a + offsets[lv]) {
+                const int64_t n = (lv + 1 < levels ? offsets[lv + 1] : size) - offsets[lv];
+                for (int64_t i = 0; i < n; ++i) a[offsets[lv] + i] = r.cur[lv][i];
+            }
+        }
+        strength[b] = r.q;
+    }
+}

@@ -36,6 +36,7 @@ FLAGS = ("-O3", "-std=c11", "-fPIC", "-shared", "-fno-math-errno")
 ARCH_FLAGS = ("-march=native",)
 _SUFFIX = {torch.float32: ("float", "_f32", ctypes.c_float), torch.float64: ("double", "_f64", ctypes.c_double)}
 _LOADED: dict = {}
+_REFINED: dict = {}  # dtype -> lbm_refined_advance
 #: Why the last :func:`load` returned ``None``.
 LAST_ERROR: str | None = None
 
@@ -183,6 +184,11 @@ def load(dtype=torch.float32, cache_dir=None):
     p = ctypes.c_void_p
     fn.argtypes = [ctypes.POINTER(Tables), ctypes.c_int64, ctypes.c_int64, p, p, p, p, p, c_real, p, p]
     fn.restype = ctypes.c_int64
+    refined = getattr(lib, f"lbm_refined_advance{suffix}")
+    i64 = ctypes.c_int64
+    refined.argtypes = [p, p, i64, p, i64, i64, i64, p, p, p, p, p, c_real, p, p]
+    refined.restype = None
+    _REFINED[dtype] = refined
     _LOADED[dtype] = fn
     return fn
 
@@ -226,13 +232,14 @@ class Native(Backend):
         self._pool, self._pool_size = None, 0
 
     def advance(self, populations: torch.Tensor, strength: torch.Tensor, command: torch.Tensor, n_steps: int,
-                blend: float, threads: int | None = None):
+                blend: float, threads: int | None = None, out: torch.Tensor | None = None):
         """``n_steps`` (>= 1) steps of every flow: returns populations, final strength, forces ``(B, n, 2)``
         (lattice units) and the applied strengths ``(B, n)``. The inputs are not modified.
 
         The flows are independent, so a batch is split over ``threads`` (default
         ``torch.get_num_threads()``) Python threads; the kernel runs without the GIL, and the
-        results do not depend on the split.
+        results do not depend on the split. ``out``: a buffer like ``populations`` for the result of a
+        one-step call (the refined grid's blocks reuse theirs instead of allocating one per step).
         """
         shape = (9, self._struct.nx, self._struct.ny)
         b = populations.shape[0] if populations.dim() == 4 else -1
@@ -244,7 +251,9 @@ class Native(Backend):
                              f"{tuple(populations.shape)} {populations.dtype} on {populations.device}, "
                              f"{strength.numel()} strengths, {command.numel()} commands")
         f = populations.contiguous()
-        bufs = (torch.empty_like(f), torch.empty_like(f) if n_steps > 1 else None)
+        reuse = (out is not None and n_steps == 1 and out.shape == f.shape and out.dtype == f.dtype
+                 and out.is_contiguous())
+        bufs = (out if reuse else torch.empty_like(f), torch.empty_like(f) if n_steps > 1 else None)
         q = strength.to(self.dtype).contiguous().clone()
         cmd = command.to(self.dtype).contiguous()
         forces = f.new_empty(b, n_steps, 2)
@@ -282,3 +291,95 @@ class Native(Backend):
             struct = Tables.from_buffer_copy(self._struct)
             struct.scratch = scratch.data_ptr()
             self._workers.append((struct, scratch))
+
+
+class Coupling(ctypes.Structure):
+    """The ctypes mirror of the kernel's ``Coupling`` (one interface of a refined grid)."""
+
+    _fields_ = [(name, ctypes.c_int64 if name.startswith("n_") else ctypes.c_void_p) for name in (
+        "n_into0", "n_into", "into_to", "into_tap", "into_w", "n_corner0", "n_corner", "corner_to", "corner_src",
+        "n_gather0", "n_gather", "gather_src", "gather_to", "n_slots", "slots")]
+
+
+class NativeBlocks:
+    """Every block of a refined grid advanced by the native kernel, the interfaces included, flow by flow.
+
+    ``natives``: one :class:`Native` per block, finest first; ``couplings``: each interface's
+    :meth:`~afc_graph.solver.interface.Interface.native_tables`; ``offsets``: where each block starts
+    in a flow's ``S`` populations. :meth:`advance` has the :class:`Backend` signature on ``(B, S)``
+    populations; the forces are the mean over each solver step's finest steps.
+    """
+
+    name = "native"
+
+    def __init__(self, natives: list[Native], couplings: list[dict], offsets: list[int], size: int, dtype):
+        self.natives, self.dtype, self.size = natives, dtype, size
+        self._fn = _REFINED[dtype]
+        self._keep: list = []
+        self._couplings = []
+        for tables in couplings:
+            c = Coupling()
+            for name, value in tables.items():
+                if name.startswith("n_"):
+                    setattr(c, name, int(value))
+                    continue
+                t = torch.as_tensor(value).to(dtype if name == "into_w" else torch.int64).contiguous()
+                self._keep.append(t)
+                setattr(c, name, t.data_ptr())
+            c.n_into, c.n_corner = len(tables["into_to"]), len(tables["corner_to"])
+            c.n_gather, c.n_slots = len(tables["gather_src"]), len(tables["slots"])
+            self._couplings.append(c)
+        self._coupling_ptrs = (ctypes.c_void_p * len(self._couplings))(
+            *[ctypes.addressof(c) for c in self._couplings])
+        self._offsets = (ctypes.c_int64 * len(offsets))(*offsets)
+        self._tables_ptrs: list = []  # per thread: the blocks' Tables pointers
+        self._pool, self._pool_size = None, 0
+
+    def _tables_for(self, threads: int):
+        while len(self._tables_ptrs) < threads:
+            k = len(self._tables_ptrs)
+            structs = []
+            for native in self.natives:
+                if k > 0:
+                    native._add_workers(k)
+                structs.append(native._struct if k == 0 else native._workers[k - 1][0])
+            self._tables_ptrs.append((ctypes.c_void_p * len(structs))(*[ctypes.addressof(s) for s in structs]))
+        return self._tables_ptrs
+
+    def advance(self, populations, strength, command, n_steps, blend, threads: int | None = None):
+        b = populations.shape[0]
+        if (populations.dim() != 2 or populations.shape[1] != self.size or populations.dtype != self.dtype
+                or populations.device.type != "cpu" or strength.numel() != b or command.numel() != b):
+            raise ValueError(f"RefinedFlow.advance (native): populations must be a CPU {self.dtype} tensor of shape "
+                             f"(B, {self.size}) with B jet strengths and commands; got {tuple(populations.shape)} "
+                             f"{populations.dtype} on {populations.device}")
+        f = populations.contiguous()
+        out, spare = torch.empty_like(f), torch.empty_like(f)
+        q = strength.to(self.dtype).contiguous().clone()
+        cmd = command.to(self.dtype).contiguous()
+        forces = f.new_empty(b, n_steps, 2)
+        strengths = f.new_empty(b, n_steps)
+        arrays = (f, out, spare, q, cmd, forces, strengths)
+        parts = max(1, min(b, threads or torch.get_num_threads()))
+        bounds = [round(k * b / parts) for k in range(parts + 1)]
+        tables = self._tables_for(parts)
+
+        def run(k: int) -> None:
+            lo, hi = bounds[k], bounds[k + 1]
+            ptrs = [t.data_ptr() + lo * t.stride(0) * t.element_size() for t in arrays]
+            self._fn(tables[k], self._coupling_ptrs, len(self.natives), self._offsets, self.size, hi - lo, n_steps,
+                     ptrs[0], ptrs[1], ptrs[2], ptrs[3], ptrs[4], blend, ptrs[5], ptrs[6])
+
+        if parts == 1:
+            run(0)
+        else:
+            if self._pool_size < parts - 1:
+                if self._pool is not None:
+                    self._pool.shutdown(wait=False)
+                self._pool = ThreadPoolExecutor(parts - 1, thread_name_prefix="afc-graph-lbm")
+                self._pool_size = parts - 1
+            others = [self._pool.submit(run, k) for k in range(1, parts)]
+            run(0)
+            for job in others:
+                job.result()
+        return out, q, forces, strengths

@@ -55,11 +55,13 @@ def _cmd_validate(args) -> int:
 
 
 def _cmd_bank(args) -> int:
-    from .scenario import load_scenario
+    # The bank an env of the scenario uses: its solver configuration and bank settings, one source for both.
+    from .scenario import FAST_GRID, load_scenario
     from .solver import bank as bank_mod
 
-    # The bank an env of the scenario uses: its solver configuration and bank settings, one source for both.
-    flow = {} if args.resolution is None else {"cells_per_diameter": args.resolution}
+    flow = dict(FAST_GRID) if args.fast_grid else {}
+    if args.resolution is not None:
+        flow["cells_per_diameter"] = args.resolution
     scenario = load_scenario(args.scenario, flow=flow)
     config, settings = scenario.solver_config(), scenario.bank.settings()
     path = bank_mod.bank_path(config, settings, cache_dir=args.cache_dir)
@@ -101,6 +103,8 @@ def add_solver_commands(sub) -> None:
                                    "solver configuration and [bank] settings); print its path and statistics.")
     b.add_argument("--scenario", default="cylinder11", help="scenario name or .toml path (default cylinder11)")
     b.add_argument("--resolution", type=int, default=None, help="cells per diameter instead of the scenario's")
+    b.add_argument("--fast-grid", action="store_true", help="the fast 10 cells/D grid (scenario.FAST_GRID) instead "
+                   "of the scenario's")
     common_flags(b)
     b.set_defaults(func=_cmd_bank)
 

@@ -60,6 +60,12 @@ LIMITS = {
 }
 
 
+#: The fast grid preset: ``[flow]`` values of the RL scenarios before they moved to the refined grid
+#: (10 cells/D uniform at lattice velocity 0.05: about 25 times cheaper, and 8-11% off in drag; the env
+#: warns). Apply it with ``load_scenario(name, flow=FAST_GRID)``, ``make_env(..., flow=FAST_GRID)`` or
+#: the ``--fast-grid`` flag of ``afc-graph train`` and ``afc-graph bank``.
+FAST_GRID = {"cells_per_diameter": 10, "lattice_velocity": 0.05, "refinement_ends": []}
+
 #: Largest ``jets.max_strength`` (fraction of Q_ref) that ran stably, per (cells per diameter, lattice
 #: velocity): constant and bang-bang jets from a developed flow for 20 t*
 #: (``benchmarks/jet_stability.py``; docs/reliability.md). The next strength tried diverged within 1.5 t*.

@@ -14,11 +14,14 @@ from afc_graph.cli import main as _main
 
 
 def _cmd_train(args) -> int:
+    from afc_graph.scenario import FAST_GRID
+
     from .ppo import PPOConfig, Trainer
 
     cfg = PPOConfig(scenario=args.scenario, policy=args.policy, iterations=args.iterations, num_envs=args.envs,
                     seed=args.seed, t_end=args.t_end, cells_per_diameter=args.resolution, device=args.device,
-                    compile=args.compile, actor_lr=args.actor_lr)
+                    compile=args.compile, actor_lr=args.actor_lr,
+                    overrides={"flow": dict(FAST_GRID)} if args.fast_grid else {})
     trainer = Trainer(cfg, args.out, resume=args.resume, progress=not args.quiet, cache_dir=args.cache_dir,
                       overwrite=args.overwrite)
     history = trainer.run()
@@ -116,6 +119,8 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--seed", type=int, default=0)
     t.add_argument("--t-end", type=float, default=None, help="episode length override (t*)")
     t.add_argument("--resolution", type=int, default=None, help="cells per diameter override")
+    t.add_argument("--fast-grid", action="store_true", help="train on the fast 10 cells/D grid (scenario.FAST_GRID) "
+                   "instead of the scenario's accurate one")
     t.add_argument("--actor-lr", type=float, default=2e-4, help="initial actor learning rate (default 2e-4)")
     t.add_argument("--out", required=True, help="run directory")
     t.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.pt (a fresh start if OUT "

@@ -63,7 +63,7 @@ def table(rows: list[dict], sources: list[str]) -> dict:
     out = []
     for r in rows:
         config = validation.SolverConfig(**{**r["set"], "cells_per_diameter": r["cells_per_diameter"]}).to_dict()
-        out.append({"name": r["name"], "config": {k: v for k, v in config.items() if v != defaults[k]},
+        out.append({"name": r["name"], "config": {k: v for k, v in config.items() if v != defaults.get(k)},
                     "errors": validation.relative_errors(r["result"]), "cd_ringing_rms": r["cd_ringing_rms"],
                     "cpu_s_per_env_tstar": r["cpu_s_per_env_tstar"]})
     return {"source": "python benchmarks/accuracy_cost.py --results " + " ".join(sources), "configurations": out}
@@ -82,11 +82,16 @@ def plot(rows: list[dict], path: Path) -> Path:
     for key, label in keys:
         ax.plot(cost, [100 * abs(r["errors"].get(key, float("nan"))) for r in rows], "o", alpha=0.8, label=label)
     worst = [100 * max(abs(v) for k, v in r["errors"].items() if k != "jet_flux_error") for r in rows]
-    ax.plot(cost, worst, "kx", ms=9, mew=2, label="worst of all")
-    for r, x, y in zip(rows, cost, worst):
-        ax.annotate(r["name"], (x, y), textcoords="offset points", xytext=(4, 4), fontsize=8)
+    refined = [bool(r["set"].get("refinement_ends")) for r in rows]
+    for flag, marker, label in ((False, "kx", "worst of all, uniform grid"),
+                                (True, "ks", "worst of all, refined grid")):
+        xs = [x for x, f in zip(cost, refined) if f == flag]
+        ax.plot(xs, [y for y, f in zip(worst, refined) if f == flag], marker, ms=8, mew=2, mfc="none", label=label)
+    for k, (r, x, y) in enumerate(zip(rows, cost, worst)):
+        ax.annotate(r["name"], (x, y), textcoords="offset points", xytext=(4, 6 if k % 2 else -11), fontsize=7)
     ax.axhline(1.0, color="grey", lw=0.8)
     ax.axhline(2.0, color="grey", lw=0.8, ls=":")
+    ax.axvline(0.15, color="grey", lw=0.8, ls="--")  # the cost bar
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("CPU s per env·t* (native kernel, one core)")

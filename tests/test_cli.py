@@ -41,11 +41,13 @@ def test_bad_resolution_is_a_clear_error():
 def test_bank_command_builds_the_bank_an_env_of_the_scenario_uses(tmp_path):
     """`bank --resolution 10` used to build a bank at the solver's default lattice velocity, which no scenario uses."""
     from afc_graph import load_scenario
+    from afc_graph.scenario import FAST_GRID
     from afc_graph.solver import bank as bank_mod
 
-    out = run_cli("bank", "--scenario", "cylinder11", "--resolution", "6", "--cache-dir", str(tmp_path), "--quiet")
+    out = run_cli("bank", "--scenario", "cylinder11", "--fast-grid", "--resolution", "6", "--cache-dir", str(tmp_path),
+                  "--quiet")
     assert out.returncode == 0, out.stderr
     result = json.loads(out.stdout.strip().splitlines()[-1])
-    sc = load_scenario("cylinder11", flow={"cells_per_diameter": 6})
+    sc = load_scenario("cylinder11", flow={**FAST_GRID, "cells_per_diameter": 6})
     assert result["path"] == str(bank_mod.bank_path(sc.solver_config(), sc.bank.settings(), tmp_path))
     assert result["lattice_velocity"] == sc.flow.lattice_velocity and (tmp_path / result["path"]).exists()

@@ -19,7 +19,7 @@ from afc_graph.cli import parse_override
 from afc_graph.scenario import SECTIONS, ScenarioError, load_scenario, scenario_from_dict
 from afc_graph.solver import ConfigError, SolverConfig
 
-from .conftest import TEST_BANK
+from .conftest import FAST, TEST_BANK
 
 BASE = load_scenario("cylinder11").to_dict()
 FIELDS = [(sec, f) for sec, cls in SECTIONS.items() for f in cls.__dataclass_fields__]
@@ -87,7 +87,7 @@ def test_command_line_overrides_parse_or_are_refused(text):
 
 @pytest.fixture(scope="module")
 def env():
-    return afc_graph.make_env("cylinder11", num_envs=2, t_end=1.0, bank=TEST_BANK)
+    return afc_graph.make_env("cylinder11", num_envs=2, t_end=1.0, bank=TEST_BANK, flow=FAST)
 
 
 ACTIONS = st.one_of(

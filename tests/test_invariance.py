@@ -3,9 +3,9 @@ import torch
 from afc_graph import invariance
 from agents.policies import GCNPolicy, MLPPolicy, ReflectionEquivariantGCN, to_env_action
 
-from .conftest import TEST_BANK
+from .conftest import FAST, TEST_BANK
 
-KW = {"t_end": 2.0, "bank": TEST_BANK}
+KW = {"t_end": 2.0, "bank": TEST_BANK, "flow": FAST}
 
 
 def greedy(actor):

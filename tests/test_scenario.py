@@ -3,6 +3,7 @@ from pathlib import Path
 import pytest
 
 from afc_graph import ScenarioError, available_scenarios, load_scenario
+from afc_graph.scenario import FAST_GRID
 
 REQUIRED = {"cylinder11", "rabault151", "wake9", "ring", "cylinder11_centred", "symmetric", "random11"}
 
@@ -20,7 +21,7 @@ def test_every_scenario_loads(name):
 
 
 def test_overrides_by_field_and_by_section():
-    sc = load_scenario("cylinder11", t_end=2.0, flow={"cells_per_diameter": 12})
+    sc = load_scenario("cylinder11", t_end=2.0, flow={**FAST_GRID, "cells_per_diameter": 12})
     assert sc.episode.t_end == 2.0 and sc.flow.cells_per_diameter == 12
     with pytest.raises(ScenarioError, match="override 'nonsense' is unknown"):
         load_scenario("cylinder11", nonsense=1)
@@ -95,12 +96,14 @@ def test_jet_strengths_that_diverge_on_the_grid_are_refused_at_load():
     from afc_graph.scenario import MAX_STABLE_JET_STRENGTH
 
     limit = MAX_STABLE_JET_STRENGTH[(10, 0.05)]
-    assert load_scenario("cylinder11", jets={"max_strength": limit}).jets.max_strength == limit
+    assert load_scenario("cylinder11", jets={"max_strength": limit}, flow=FAST_GRID).jets.max_strength == limit
     with pytest.raises(ScenarioError, match=r"jets.max_strength: got 0.3; allowed: .*\[0, 0.25\], the largest that "
                                             r"ran stably on this grid"):
-        load_scenario("cylinder11", jets={"max_strength": 0.3})
+        load_scenario("cylinder11", jets={"max_strength": 0.3}, flow=FAST_GRID)
+    with pytest.raises(ScenarioError, match=r"\[0, 0.15\]"):  # the shipped grid: 40 cells/D at the jets
+        load_scenario("cylinder11", jets={"max_strength": 0.2})
     with pytest.raises(ScenarioError, match="on any measured grid"):
-        load_scenario("cylinder11", jets={"max_strength": 0.3}, flow={"cells_per_diameter": 12})
+        load_scenario("cylinder11", jets={"max_strength": 0.3}, flow={**FAST_GRID, "cells_per_diameter": 12})
 
 
 def test_start_phases_follow_the_bank_phase_count():
@@ -160,7 +163,7 @@ def test_the_flow_table_is_the_solver_configuration_with_its_defaults():
                                "graph": {"connectivity": "edges", "edges": [[0, 1]]}})
     assert bare.solver_config() == SolverConfig()
     sc = load_scenario("cylinder11", flow={"bulk_viscosity_ratio": 1.0, "cylinder_interpolation": "quadratic"})
-    assert sc.solver_config().bulk_viscosity_ratio == 1.0 and sc.solver_config().lattice_velocity == 0.05
+    assert sc.solver_config().bulk_viscosity_ratio == 1.0 and sc.solver_config().refinement_ends == (5.0, 10.0)
     assert scenario_from_dict(sc.to_dict()).solver_config() == sc.solver_config()
     with pytest.raises(ScenarioError, match=r"\['jet_width_deg'\] belong in \[jets\]; allowed there"):
         load_scenario("cylinder11", flow={"jet_width_deg": 12.0})

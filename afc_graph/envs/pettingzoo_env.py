@@ -39,7 +39,7 @@ class CylinderParallelEnv(ParallelEnv):
     metadata = {"name": "afc_graph/Cylinder-v0", "render_modes": ["rgb_array"], "render_fps": 4,
                 "is_parallelizable": True}
 
-    def __init__(self, scenario="cylinder11", render_mode: str | None = None, device="cpu", compile: bool = False,
+    def __init__(self, scenario="cylinder11", render_mode: str | None = None, device="cpu", compile: bool | str = True,
                  cache_dir=None, layout=None, graph=None, **overrides):
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"CylinderParallelEnv.render_mode: got {render_mode!r}; allowed: None, 'rgb_array'")

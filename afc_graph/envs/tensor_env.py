@@ -33,7 +33,9 @@ class CylinderEnv:
         scenario: a :class:`Scenario` or a scenario name / path (``overrides`` apply then).
         num_envs: number of flows B.
         device, dtype: placement of the solver and all returned tensors.
-        compile: solver backend, as ``CylinderFlow(compile=...)``: False (eager), True, ``"native"``, ``"inductor"``.
+        compile: solver backend, as ``CylinderFlow(compile=...)``: True (default: the native kernel on the CPU,
+            ``torch.compile`` elsewhere, each falling back with a warning), False (eager torch),
+            ``"native"``, ``"inductor"``.
         cache_dir: start-state bank cache (default: the user's cache directory).
         layout, graph: replace the scenario's probe layout and graph (invariance experiments).
         **overrides: scenario overrides (``t_end=2.0``, ``cells_per_diameter=12``, ...).
@@ -44,7 +46,7 @@ class CylinderEnv:
     """
 
     def __init__(self, scenario: Scenario | str = "cylinder11", num_envs: int = 1, device="cpu",
-                 dtype=torch.float32, compile: bool | str = False, cache_dir=None, layout: ProbeLayout | None = None,
+                 dtype=torch.float32, compile: bool | str = True, cache_dir=None, layout: ProbeLayout | None = None,
                  graph: ProbeGraph | None = None, **overrides):
         self.scenario = load_scenario(scenario, **overrides) if isinstance(scenario, (str, bytes)) or \
             hasattr(scenario, "__fspath__") else scenario

@@ -9,9 +9,9 @@ import torch
 
 from agents.ppo import PPOConfig, Trainer, load_checkpoint
 
-from ..conftest import TEST_BANK
+from ..conftest import FAST, TEST_BANK
 
-TINY = dict(num_envs=2, t_end=1.0, overrides={"bank": TEST_BANK})
+TINY = dict(num_envs=2, t_end=1.0, overrides={"bank": TEST_BANK, "flow": FAST})
 
 
 def _cli(*args, **kw):
@@ -49,7 +49,7 @@ def test_resumed_run_equals_uninterrupted_run(tmp_path):
 def test_train_kill_resume_and_evaluate_cli(tmp_path):
     out = tmp_path / "run"
     args = ["train", "--policy", "gcn", "--iterations", "6", "--envs", "2", "--t-end", "1", "--out", str(out),
-            "--quiet", "--no-compile"]
+            "--quiet", "--no-compile", "--fast-grid"]
     # bank settings of the tests: pass them through a scenario file
     scenario = tmp_path / "s.toml"
     from afc_graph.scenario import SCENARIO_DIR

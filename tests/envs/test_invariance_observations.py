@@ -3,9 +3,9 @@ import torch
 
 import afc_graph
 
-from ..conftest import TEST_BANK
+from ..conftest import FAST, TEST_BANK
 
-SHORT = {"t_end": 1.0, "bank": TEST_BANK}
+SHORT = {"t_end": 1.0, "bank": TEST_BANK, "flow": FAST}
 
 
 def test_permuted_layout_gives_permuted_observations():

@@ -6,9 +6,9 @@ from pettingzoo.utils.conversions import parallel_to_aec
 import afc_graph
 from afc_graph import available_scenarios
 
-from ..conftest import TEST_BANK
+from ..conftest import FAST, TEST_BANK
 
-SHORT = {"t_end": 1.0, "bank": TEST_BANK}
+SHORT = {"t_end": 1.0, "bank": TEST_BANK, "flow": FAST}
 
 
 @pytest.mark.parametrize("name", available_scenarios())

@@ -4,9 +4,9 @@ import torch
 import afc_graph
 from afc_graph.solver import FlowState, SimulationDiverged
 
-from ..conftest import TEST_BANK
+from ..conftest import FAST, TEST_BANK
 
-SHORT = {"t_end": 1.0, "bank": TEST_BANK}
+SHORT = {"t_end": 1.0, "bank": TEST_BANK, "flow": FAST}
 
 
 @pytest.fixture(scope="module")

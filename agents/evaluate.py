@@ -25,8 +25,11 @@ def rollout(env, policy, t_end: float, phase: int = 0, field_window=(50.0, 100.0
     """Greedy closed loop in flow 0 and the uncontrolled flow in flow 1 of a 2-flow env, from bank ``phase``.
 
     Returns per-step series ``t, cd (2, T), cl (2, T), q (2, T)`` and the instantaneous and time-averaged
-    velocity fields of the controlled flow.
+    velocity fields of the controlled flow. The average runs over ``field_window``, or over the second half
+    of the run where the run ends before the window does (``u_window`` says which).
     """
+    if t_end < field_window[1]:
+        field_window = (t_end / 2, t_end)
     env.reset_at([0, 1], [phase, phase])
     steps = round(t_end / env.scenario.episode.control_interval)
     series = {"cd": [], "cl": [], "q": []}
@@ -43,7 +46,7 @@ def rollout(env, policy, t_end: float, phase: int = 0, field_window=(50.0, 100.0
         series["cl"].append(rec.lift.cpu())
         series["q"].append(rec.jet_strength.cpu() / env.flow.geometry.q_ref)
         t_now = float(info["time"][0])
-        if field_window[0] <= t_now <= field_window[1] or (k == steps - 1 and mean_u is None):
+        if field_window[0] <= t_now <= field_window[1] + 1e-9 or (k == steps - 1 and mean_u is None):
             _, ux, uy = env.flow.macroscopic(env.state)
             u = torch.stack([ux[0], uy[0]])
             mean_u = u if mean_u is None else mean_u + u
@@ -52,7 +55,18 @@ def rollout(env, policy, t_end: float, phase: int = 0, field_window=(50.0, 100.0
     t = np.arange(1, cd.shape[1] + 1) * env.flow.config.dt
     _, ux, uy = env.flow.macroscopic(env.state)
     return {"t": t, "cd": cd, "cl": cl, "q": q, "u_now": torch.stack([ux[0], uy[0]]).numpy(),
-            "u_mean": (mean_u / count).numpy()}
+            "u_mean": (mean_u / count).numpy(), "u_window": field_window}
+
+
+def strict_json(obj):
+    """``obj`` with every non-finite float replaced by ``None`` (strict JSON has no NaN or Infinity)."""
+    if isinstance(obj, dict):
+        return {k: strict_json(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [strict_json(v) for v in obj]
+    if isinstance(obj, float) and not np.isfinite(obj):
+        return None
+    return obj
 
 
 def statistics_table(res, symmetric_cd: float) -> dict:
@@ -112,7 +126,7 @@ def evaluate(checkpoint, out_dir, t_end: float = 100.0, phase: int = 0, device="
                "cells_per_diameter": scenario.flow.cells_per_diameter, "t_end": t_end, "phase": phase,
                "training_t_end": scenario.episode.t_end, "iterations": int(ckpt["iteration"]),
                "symmetric_cd": floor, "bank_symmetric_cd": env.bank.symmetric_cd, "windows": table}
-    (out / "evaluation.json").write_text(json.dumps(summary, indent=2))
+    (out / "evaluation.json").write_text(json.dumps(strict_json(summary), indent=2, allow_nan=False))
     (out / "evaluation.md").write_text(markdown(table, f"{cfg.policy.upper()} policy on {scenario.name} "
                                                        f"({scenario.flow.cells_per_diameter} cells/D)"))
     np.savez_compressed(out / "series.npz", t=res["t"], cd=res["cd"], cl=res["cl"], q=res["q"])

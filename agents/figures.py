@@ -36,7 +36,9 @@ def flow_field(env, res, path):
     x = (np.arange(nx) + 0.5) / geo.n
     y = (np.arange(ny) + 0.5) / geo.n
     fig, axes = plt.subplots(2, 1, figsize=(9, 4.6))
-    for ax, u, title in ((axes[0], res["u_now"], "instantaneous"), (axes[1], res["u_mean"], "time-averaged")):
+    lo, hi = res.get("u_window", (50.0, 100.0))
+    averaged = f"averaged over t* in [{lo:g}, {hi:g}]"
+    for ax, u, title in ((axes[0], res["u_now"], "instantaneous"), (axes[1], res["u_mean"], averaged)):
         speed = np.hypot(u[0], u[1]).T
         im = ax.imshow(speed, origin="lower", extent=(0, length, 0, height), cmap="viridis", vmin=0, vmax=2)
         ax.contour(x, y, u[0].T, levels=[0.0], colors="white", linewidths=0.8)  # u_x = 0: recirculation

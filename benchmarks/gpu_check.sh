@@ -4,9 +4,11 @@
 #     bash benchmarks/gpu_check.sh          # on the device machine; writes $OUT (default results/gpu)
 #
 # 1. CUDA agrees with the CPU: eager and inductor steps on CUDA against the eager and native
-#    CPU steps, float64, 8 cells/D, 40 steps with jets on (prints one JSON line of max differences).
-# 2. Throughput at 40 cells/D, U = 0.03 (the default), B = 1, 64, 256, eager and inductor
-#    (benchmarks/solver_throughput.py JSON lines; the issue's target: >= 100 env*t*/s on an H100).
+#    CPU steps, float64, 40 steps with jets on, on a uniform grid (8 cells/D) and on a refined one
+#    (16 -> 8 cells/D; the blocks and interfaces in torch on CUDA, all in the kernel on the CPU);
+#    one JSON line of max differences per grid.
+# 2. Throughput at 40 cells/D, U = 0.03 (the default), B = 1, 64, 256, eager and inductor, uniform and
+#    on the scenarios' refined grid (refinement_ends [5, 10]) (benchmarks/solver_throughput.py JSON lines).
 #
 # Needs only torch, numpy and scipy (the image's); AFC_GRAPH_CACHE is set so platformdirs is not
 # needed. A smoke run on the CPU: DEVICE=cpu BATCHES=1 RESOLUTION=10 bash benchmarks/gpu_check.sh
@@ -28,26 +30,33 @@ import torch
 from afc_graph.solver import CylinderFlow, FlowState, SolverConfig
 
 device = sys.argv[1]
-cfg = SolverConfig(cells_per_diameter=8)
-ref = CylinderFlow(cfg, dtype=torch.float64)
-state = ref.initial_state(3)
-noise = 1 + 1e-3 * torch.randn(state.populations.shape, generator=torch.Generator().manual_seed(0), dtype=torch.float64)
-state = FlowState(state.populations * noise, state.jet_strength, state.step)
-command = torch.tensor([0.05, -0.03, 0.0], dtype=torch.float64)
-expected, expected_rec = ref.advance(state, command, 40)
-row = {"bench": "cuda_agreement", "device": device, "torch": torch.__version__}
-runs = [("native_cpu", CylinderFlow(cfg, dtype=torch.float64, compile="native"), "cpu")]
-runs += [(f"{mode}_{device}", CylinderFlow(cfg, device=device, dtype=torch.float64, compile=compile), device)
-         for mode, compile in (("eager", False), ("inductor", "inductor"))]
-for name, flow, dev in runs:
-    moved = FlowState(state.populations.to(dev), state.jet_strength.to(dev), state.step.to(dev))
-    got, rec = flow.advance(moved, command.to(dev), 40)
-    row[name] = {"backend": flow.backend,
-                 "populations": float((got.populations.cpu() - expected.populations).abs().max()),
-                 "drag": float((rec.drag.cpu() - expected_rec.drag).abs().max()),
-                 "lift": float((rec.lift.cpu() - expected_rec.lift).abs().max())}
-print(json.dumps(row))
+for cfg in (SolverConfig(cells_per_diameter=8),
+            SolverConfig(cells_per_diameter=16, refinement_ends=[4.0], length=10.0, sponge_length=1.0)):
+  ref = CylinderFlow(cfg, dtype=torch.float64)
+  state = ref.initial_state(3)
+  noise = 1 + 1e-3 * torch.randn(state.populations.shape, generator=torch.Generator().manual_seed(0), dtype=torch.float64)
+  state = FlowState(state.populations * noise, state.jet_strength, state.step)
+  command = torch.tensor([0.05, -0.03, 0.0], dtype=torch.float64)
+  expected, expected_rec = ref.advance(state, command, 40)
+  row = {"bench": "cuda_agreement", "device": device, "torch": torch.__version__, "refined": bool(cfg.refinement_ends)}
+  runs = [("native_cpu", CylinderFlow(cfg, dtype=torch.float64, compile="native"), "cpu")]
+  runs += [(f"{mode}_{device}", CylinderFlow(cfg, device=device, dtype=torch.float64, compile=compile), device)
+           for mode, compile in (("eager", False), ("inductor", "inductor"))]
+  for name, flow, dev in runs:
+      moved = FlowState(state.populations.to(dev), state.jet_strength.to(dev), state.step.to(dev))
+      got, rec = flow.advance(moved, command.to(dev), 40)
+      row[name] = {"backend": flow.backend,
+                   "populations": float((got.populations.cpu() - expected.populations).abs().max()),
+                   "drag": float((rec.drag.cpu() - expected_rec.drag).abs().max()),
+                   "lift": float((rec.lift.cpu() - expected_rec.lift).abs().max())}
+  print(json.dumps(row))
 EOF
 # shellcheck disable=SC2086
 python3 benchmarks/solver_throughput.py --device "$DEVICE" --resolution "$RESOLUTION" --lattice-velocity 0.03 \
     --batch $BATCHES --modes eager inductor --steps 300 --repeats 5 | tee "$OUT/throughput_$DEVICE.jsonl"
+if (( RESOLUTION >= 16 && RESOLUTION % 4 == 0 )); then  # two levels need 4 cells/D on the coarsest block
+    # shellcheck disable=SC2086
+    python3 benchmarks/solver_throughput.py --device "$DEVICE" --resolution "$RESOLUTION" --lattice-velocity 0.03 \
+        --batch $BATCHES --modes eager inductor --steps 100 --repeats 3 --set "refinement_ends=[5.0,10.0]" \
+        | tee "$OUT/throughput_refined_$DEVICE.jsonl"
+fi

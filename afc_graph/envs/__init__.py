@@ -1,11 +1,11 @@
 """Adapters: the batched tensor environment and the PettingZoo parallel environment.
 
-Importing this package registers ``afc_graph/Cylinder-v0`` in PettingZoo's parallel registry.
+Importing this package registers ``afc_graph/Cylinder-v0`` in PettingZoo's parallel and AEC registries.
 """
 
 import warnings
 
-from .pettingzoo_env import CylinderParallelEnv, parallel_env
+from .pettingzoo_env import CylinderParallelEnv, env, parallel_env, raw_env
 from .tensor_env import CylinderEnv
 
 ENV_ID = "afc_graph/Cylinder-v0"
@@ -14,12 +14,15 @@ ENV_ID = "afc_graph/Cylinder-v0"
 def _register() -> None:
     import pettingzoo
 
-    if hasattr(pettingzoo, "register") and ENV_ID not in getattr(pettingzoo, "parallel_registry", {}):
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            pettingzoo.register("parallel", ENV_ID, entry_point="afc_graph.envs.pettingzoo_env:parallel_env")
+    if not hasattr(pettingzoo, "register"):  # PettingZoo before its registry
+        return
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for kind, entry in (("parallel", "parallel_env"), ("aec", "env")):
+            if ENV_ID not in getattr(pettingzoo, f"{kind}_registry", {}):
+                pettingzoo.register(kind, ENV_ID, entry_point=f"afc_graph.envs.pettingzoo_env:{entry}")
 
 
 _register()
 
-__all__ = ["ENV_ID", "CylinderEnv", "CylinderParallelEnv", "parallel_env"]
+__all__ = ["ENV_ID", "CylinderEnv", "CylinderParallelEnv", "env", "parallel_env", "raw_env"]

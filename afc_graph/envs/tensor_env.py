@@ -23,7 +23,8 @@ from ..rewards import DragLiftReward
 from ..scenario import Scenario, load_scenario
 from ..solver import CylinderFlow
 from ..solver.bank import load_or_generate
-from ..solver.flow import diverged_stage
+from ..solver.flow import DENSITY_RANGE, diverged_stage
+from ..solver.lattice import CS2
 
 
 class CylinderEnv:
@@ -111,6 +112,28 @@ class CylinderEnv:
             raise ValueError(f"CylinderEnv.feature_index: {name!r} is not an observed feature; this scenario's "
                              f"observation.features: {list(columns)}")
         return columns[name]
+
+    def observation_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Bounds ``(N, F)`` (low, high) of every observation a flow in the solver's physical range can give.
+
+        Pressure: the density stays in ``DENSITY_RANGE`` or the step raises
+        :class:`~afc_graph.solver.SimulationDiverged`, so ``|p| <= c_s^2 max|rho - 1| / U^2``, less the node's
+        reference, over ``observation.pressure_scale``; positions: the node's own.
+        """
+        obs = self.scenario.observation
+        u = self.flow.config.lattice_velocity
+        p_max = CS2 * max(abs(r - 1.0) for r in DENSITY_RANGE) / u**2
+        ref = self.pressure_reference.double().cpu().numpy()
+        pos = self.node_positions.double().cpu().numpy()
+        lows, highs = [], []
+        for feature in obs.features:
+            if feature == "pressure":
+                lows.append(((-p_max - ref) / obs.pressure_scale)[:, None])
+                highs.append(((p_max - ref) / obs.pressure_scale)[:, None])
+            else:
+                lows.append(pos)
+                highs.append(pos)
+        return np.concatenate(lows, axis=1), np.concatenate(highs, axis=1)
 
     def reset(self, seed: int | None = None) -> torch.Tensor:
         """Restart every flow at a bank phase drawn from ``episode.start_phases`` (seeded if ``seed`` given)."""

@@ -82,7 +82,8 @@ class SolverConfig:
             the channel is ``k + 1`` full-height blocks: ``[0, e_1]`` at ``cells_per_diameter`` (it holds
             the cylinder and the jets), ``[e_1, e_2]`` at half that, ..., ``[e_k, length]`` at
             ``cells_per_diameter / 2^k``; each coarser block takes one step per two steps of its finer
-            neighbour (acoustic scaling), and ``dt`` is the coarsest block's step.
+            neighbour (acoustic scaling), and ``dt`` is the coarsest block's step. Levels whose block would
+            not have whole rows across the channel are dropped (``block_ends``).
         perturbation: amplitude, relative to ``U_b``, of the vortex-pair perturbation
             added to the initial Poiseuille flow behind the cylinder to trigger
             shedding quickly (default 0.1; 0 disables it).

@@ -4,6 +4,7 @@ import subprocess
 import sys
 import time
 
+import numpy as np
 import pytest
 import torch
 
@@ -134,3 +135,26 @@ def test_resume_accepts_another_spelling_of_the_same_scenario_file(tmp_path, mon
     again = Trainer(PPOConfig(iterations=2, **dict(cfg, scenario="./s.toml")), tmp_path / "run", resume=True,
                     progress=False)
     assert again.iteration == 1
+
+
+def test_evaluation_json_is_strict_and_short_runs_average_their_second_half(tmp_path):
+    """evaluation.json held NaN (no strict parser reads it), and a run shorter than 50 t* showed a snapshot
+    as its time-averaged field."""
+    from agents.evaluate import evaluate, strict_json
+
+    assert strict_json({"a": [1.0, float("nan")], "b": {"c": float("inf")}}) == {"a": [1.0, None], "b": {"c": None}}
+    Trainer(PPOConfig(iterations=1, **TINY), tmp_path, progress=False).run()
+    evaluate(tmp_path / "checkpoint.pt", tmp_path / "eval", t_end=12.0, cache_dir=None, compile=True)
+
+    def refuse(name):
+        raise ValueError(f"non-strict JSON constant {name}")
+
+    data = json.loads((tmp_path / "eval" / "evaluation.json").read_text(), parse_constant=refuse)
+    assert "t10-20" in data["windows"]
+    import afc_graph
+    import agents.evaluate as ev
+
+    env = afc_graph.make_env(load_checkpoint(tmp_path / "checkpoint.pt")["scenario"]["name"], num_envs=2,
+                             flow=FAST, bank=TEST_BANK)
+    res = ev.rollout(env, None, 4.0)
+    assert res["u_window"] == (2.0, 4.0) and not np.array_equal(res["u_mean"], res["u_now"])

@@ -1,10 +1,12 @@
-"""Adapters: the batched tensor environment and the PettingZoo parallel environment.
+"""Adapters: the batched tensor environment, the PettingZoo parallel and AEC environments and the
+single-agent Gymnasium environment (registered as ``afc_graph/CylinderSingle-v0`` on ``import afc_graph``).
 
 Importing this package registers ``afc_graph/Cylinder-v0`` in PettingZoo's parallel and AEC registries.
 """
 
 import warnings
 
+from .gymnasium_env import CylinderGymEnv
 from .pettingzoo_env import CylinderParallelEnv, env, parallel_env, raw_env
 from .tensor_env import CylinderEnv
 
@@ -25,4 +27,4 @@ def _register() -> None:
 
 _register()
 
-__all__ = ["ENV_ID", "CylinderEnv", "CylinderParallelEnv", "env", "parallel_env", "raw_env"]
+__all__ = ["ENV_ID", "CylinderEnv", "CylinderGymEnv", "CylinderParallelEnv", "env", "parallel_env", "raw_env"]

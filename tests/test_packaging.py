@@ -53,3 +53,28 @@ def test_a_built_wheel_installed_elsewhere_loads_every_shipped_scenario(tmp_path
 
     where, names_loaded = json.loads(out.stdout.strip().splitlines()[-1])
     assert where.startswith(str(target)) and names_loaded == [n[:-5] for n in shipped]
+
+
+@pytest.mark.slow
+def test_the_sdist_carries_the_scenarios_and_builds_a_complete_wheel(tmp_path):
+    """The source distribution is what an index builds wheels from: it must hold the scenario files too."""
+    import tarfile
+
+    code = ("import sys; from setuptools import build_meta as b; "
+            "print(b.build_sdist(sys.argv[1]))")
+    out = subprocess.run([sys.executable, "-c", code, str(tmp_path)], cwd=ROOT, capture_output=True, text=True,
+                         timeout=600)
+    assert out.returncode == 0, out.stderr
+    sdist = tmp_path / out.stdout.strip().splitlines()[-1]
+    with tarfile.open(sdist) as tar:
+        names = set(tar.getnames())
+        tar.extractall(tmp_path / "src", filter="data")
+    root = sdist.name[:-len(".tar.gz")]
+    shipped = sorted(p.name for p in (ROOT / "scenarios").glob("*.toml"))
+    assert {f"{root}/scenarios/{n}" for n in shipped} <= names
+    assert {f"{root}/afc_graph/solver/backends/lbm_kernel.c", f"{root}/afc_graph/accuracy.json"} <= names
+    wheel_dir = tmp_path / "wheel"
+    subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "--no-build-isolation", "-w",
+                    str(wheel_dir), str(tmp_path / "src" / root)], check=True, capture_output=True, timeout=600)
+    (wheel,) = wheel_dir.glob("afc_graph-*.whl")
+    assert {f"afc_graph/scenarios/{n}" for n in shipped} <= set(zipfile.ZipFile(wheel).namelist())

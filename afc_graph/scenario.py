@@ -67,7 +67,8 @@ LIMITS = {
 FAST_GRID = {"cells_per_diameter": 10, "lattice_velocity": 0.05, "refinement_ends": []}
 
 #: Largest ``jets.max_strength`` (fraction of Q_ref) that ran stably, per (cells per diameter, lattice
-#: velocity): constant and bang-bang jets from a developed flow for 20 t*
+#: velocity; a refined grid counts as its finest block, 40:0.03:5,10 measured the same 0.15): constant and
+#: bang-bang jets from a developed flow for 20 t*
 #: (``benchmarks/jet_stability.py``; docs/reliability.md). The next strength tried diverged within 1.5 t*.
 MAX_STABLE_JET_STRENGTH = {(10, 0.05): 0.25, (20, 0.03): 0.2, (40, 0.03): 0.15}
 

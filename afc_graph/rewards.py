@@ -51,8 +51,10 @@ class DragLiftReward:
         k = torch.arange(n - 1, -1, -1, device=drag.device, dtype=drag.dtype)
         weights = (1.0 - self.decay) * self.decay**k  # weight of step j is (1 - d) d^(n-1-j)
         carry = self.decay**n
-        self.mean_drag = carry * self.mean_drag + drag @ weights
-        self.mean_lift = carry * self.mean_lift + lift @ weights
+        # a product and a sum per row, not a matrix-vector product: a flow's reward must not depend on how many
+        # flows share its batch (rollout workers split a batch and repeat the single-process run exactly)
+        self.mean_drag = carry * self.mean_drag + (drag * weights).sum(1)
+        self.mean_lift = carry * self.mean_lift + (lift * weights).sum(1)
         return self.value()
 
     def value(self) -> torch.Tensor:

@@ -20,7 +20,8 @@ def _cmd_train(args) -> int:
 
     cfg = PPOConfig(scenario=args.scenario, policy=args.policy, iterations=args.iterations, num_envs=args.envs,
                     seed=args.seed, t_end=args.t_end, cells_per_diameter=args.resolution, device=args.device,
-                    compile=args.compile, actor_lr=args.actor_lr,
+                    compile=args.compile, actor_lr=args.actor_lr, workers=args.workers, ray_address=args.ray_address,
+                    worker_timeout=args.worker_timeout,
                     overrides={"flow": dict(FAST_GRID)} if args.fast_grid else {})
     trainer = Trainer(cfg, args.out, resume=args.resume, progress=not args.quiet, cache_dir=args.cache_dir,
                       overwrite=args.overwrite)
@@ -119,6 +120,11 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--seed", type=int, default=0)
     t.add_argument("--t-end", type=float, default=None, help="episode length override (t*)")
     t.add_argument("--resolution", type=int, default=None, help="cells per diameter override")
+    t.add_argument("--workers", type=int, default=0, help="Ray rollout workers, each with an equal share of the "
+                   "--envs flows (default 0: all in this process; docs/scaling.md)")
+    t.add_argument("--ray-address", default=None, help="Ray cluster to join (default: start a local one)")
+    t.add_argument("--worker-timeout", type=float, default=1800.0, help="seconds before a silent worker is "
+                   "restarted and its share re-run (default 1800)")
     t.add_argument("--fast-grid", action="store_true", help="train on the fast 10 cells/D grid (scenario.FAST_GRID) "
                    "instead of the scenario's accurate one")
     t.add_argument("--actor-lr", type=float, default=2e-4, help="initial actor learning rate (default 2e-4)")

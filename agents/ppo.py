@@ -82,17 +82,26 @@ class PPOConfig:
     """torch.compile the solver step"""
     overrides: dict = field(default_factory=dict)
     """further scenario overrides (section tables)"""
+    workers: int = 0
+    """Ray rollout workers (0: every flow in this process); each owns an equal share of the flows"""
+    ray_address: str | None = None
+    """Ray cluster to join (None: start a local one)"""
+    worker_timeout: float = 1800.0
+    """seconds a worker's rollout may take before the worker counts as hung and is restarted"""
 
     def __post_init__(self):
         checks = {"iterations": self.iterations >= 1, "num_envs": self.num_envs >= 1,
                   "minibatches": self.minibatches >= 1, "actor_epochs": self.actor_epochs >= 1,
                   "critic_epochs": self.critic_epochs >= 1, "gamma": 0 < self.gamma <= 1,
                   "gae_lambda": 0 <= self.gae_lambda <= 1, "clip_coef": self.clip_coef > 0,
-                  "policy": self.policy in ("gcn", "egcn", "mlp")}
+                  "policy": self.policy in ("gcn", "egcn", "mlp"),
+                  "workers": isinstance(self.workers, int) and 0 <= self.workers <= self.num_envs,
+                  "worker_timeout": self.worker_timeout > 0}
         bad = [k for k, ok in checks.items() if not ok]
         if bad:
             raise ValueError(f"PPOConfig.{bad[0]}: got {getattr(self, bad[0])!r}; see the field's docstring "
-                             "for the allowed values (policy: gcn, egcn, mlp; counts >= 1; 0 < gamma <= 1)")
+                             "for the allowed values (policy: gcn, egcn, mlp; counts >= 1; 0 < gamma <= 1; "
+                             "0 <= workers <= num_envs)")
 
     def scenario_overrides(self) -> dict:
         out = {k: dict(v) for k, v in self.overrides.items()}
@@ -101,6 +110,35 @@ class PPOConfig:
         if self.cells_per_diameter is not None:
             out.setdefault("flow", {})["cells_per_diameter"] = self.cells_per_diameter
         return out
+
+
+def collect(env, actor, critic, phases: torch.Tensor, noise: torch.Tensor) -> dict:
+    """One episode of every flow of ``env`` from bank ``phases (B,)``, actions ``mean + std * noise (T, B)``.
+
+    The networks see one flow at a time, so a flow's actions and values do not depend on which flows
+    share its batch (batched matrix products round differently for other batch sizes): a run split over
+    rollout workers repeats the single-process run bit for bit. Returns ``obs (T, B, N, F)``, ``actions``,
+    ``logp``, ``rewards``, ``values``, ``drag`` (each ``(T, B)``) and ``last_value (B,)``.
+    """
+    T, B = noise.shape
+    obs_buf = torch.zeros(T, B, env.num_nodes, env.num_features, device=env.device)
+    act_buf, logp_buf, rew_buf, val_buf, drag_buf = (torch.zeros(T, B, device=env.device) for _ in range(5))
+    env.reset_at(torch.arange(B), phases)
+    obs = env.observe()
+    noise = noise.to(env.device)
+    with torch.no_grad():
+        for t in range(T):
+            obs_buf[t] = obs
+            out = torch.cat([actor(obs[b:b + 1], env.edge_index) for b in range(B)])
+            dist = action_distribution(out)
+            action = dist.mean + dist.stddev * noise[t]
+            act_buf[t], logp_buf[t] = action, dist.log_prob(action)
+            val_buf[t] = torch.cat([critic(obs[b:b + 1]) for b in range(B)])
+            obs, reward, _, _, info = env.step(to_env_action(action))
+            rew_buf[t], drag_buf[t] = reward, info["drag_mean"]
+        last_value = torch.cat([critic(obs[b:b + 1]) for b in range(B)])  # episodes end by truncation: bootstrap
+    return {"obs": obs_buf, "actions": act_buf, "logp": logp_buf, "rewards": rew_buf, "values": val_buf,
+            "drag": drag_buf, "last_value": last_value}
 
 
 def actor_lr(cfg: PPOConfig, iteration: int) -> float:
@@ -146,6 +184,11 @@ class Trainer:
         self.iteration, self.history = 0, []
         if ckpt is not None:
             self._restore(ckpt)
+        self.workers = None
+        if cfg.workers:
+            from .distributed import WorkerPool
+
+            self.workers = WorkerPool(self.scenario, cfg, self.env.bank)
         self.progress = progress
         (self.out / "config.json").write_text(json.dumps(
             {"ppo": dataclasses.asdict(cfg), "scenario": self.scenario.to_dict(), "version": afc_graph.__version__},
@@ -163,21 +206,14 @@ class Trainer:
     def rollout(self):
         env, cfg = self.env, self.cfg
         T, B = env.max_actions, env.num_envs
-        obs_buf = torch.zeros(T, B, env.num_nodes, env.num_features, device=env.device)
-        act_buf, logp_buf, rew_buf, val_buf = (torch.zeros(T, B, device=env.device) for _ in range(4))
-        drag_buf = torch.zeros(T, B, device=env.device)
-        obs = env.reset()
-        with torch.no_grad():
-            for t in range(T):
-                obs_buf[t] = obs
-                dist = action_distribution(self.actor(obs, env.edge_index))
-                noise = torch.randn(B, generator=self.noise).to(env.device)
-                action = dist.mean + dist.stddev * noise
-                act_buf[t], logp_buf[t] = action, dist.log_prob(action)
-                val_buf[t] = self.critic(obs)
-                obs, reward, _, _, info = env.step(to_env_action(action))
-                rew_buf[t], drag_buf[t] = reward, info["drag_mean"]
-            last_value = self.critic(obs)  # episodes end by truncation: bootstrap
+        phases = env.draw_phases(B)
+        noise = torch.stack([torch.randn(B, generator=self.noise) for _ in range(T)])  # (T, B)
+        if self.workers is not None:
+            data = self.workers.collect(self.actor, self.critic, phases, noise)
+        else:
+            data = collect(env, self.actor, self.critic, phases, noise)
+        obs_buf, act_buf, logp_buf, rew_buf, val_buf, drag_buf, last_value = (
+            data[k] for k in ("obs", "actions", "logp", "rewards", "values", "drag", "last_value"))
         advantages = torch.zeros_like(rew_buf)
         gae = torch.zeros(B, device=env.device)
         for t in reversed(range(T)):
@@ -375,7 +411,7 @@ def _write_csv(path: Path, rows: list[dict]) -> None:
 RUN_FILES = ("checkpoint.pt", "progress.csv", "config.json")
 #: Settings a resumed run may change: the iteration budget, and the solver backend and device, which
 #: change the results only at round-off level.
-RESUMABLE_CHANGES = ("iterations", "compile", "device")
+RESUMABLE_CHANGES = ("iterations", "compile", "device", "workers", "ray_address", "worker_timeout")
 
 
 def _check_run_directory(out: Path, resume: bool, overwrite: bool) -> None:

@@ -39,6 +39,8 @@ class CylinderEnv:
             ``"native"``, ``"inductor"``.
         cache_dir: start-state bank cache (default: the user's cache directory).
         layout, graph: replace the scenario's probe layout and graph (invariance experiments).
+        bank: a :class:`~afc_graph.solver.bank.StartBank` to start from instead of the cached one (it must
+            belong to the scenario's solver configuration; rollout workers get the learner's this way).
         **overrides: scenario overrides (``t_end=2.0``, ``cells_per_diameter=12``, ...).
 
     Shapes:
@@ -48,7 +50,7 @@ class CylinderEnv:
 
     def __init__(self, scenario: Scenario | str = "cylinder11", num_envs: int = 1, device="cpu",
                  dtype=torch.float32, compile: bool | str = True, cache_dir=None, layout: ProbeLayout | None = None,
-                 graph: ProbeGraph | None = None, **overrides):
+                 graph: ProbeGraph | None = None, bank=None, **overrides):
         self.scenario = load_scenario(scenario, **overrides) if isinstance(scenario, (str, bytes)) or \
             hasattr(scenario, "__fspath__") else scenario
         if not isinstance(num_envs, int) or num_envs < 1:
@@ -60,7 +62,10 @@ class CylinderEnv:
         self.cache_dir = cache_dir
         self.flow = CylinderFlow(config, device=device, dtype=dtype, compile=compile)
         self.device, self.dtype = self.flow.device, dtype
-        self.bank = load_or_generate(config, sc.bank.settings(), cache_dir=cache_dir, compile=compile)
+        if bank is not None and bank.config != config:
+            raise ValueError("CylinderEnv.bank: the bank belongs to another solver configuration than the scenario's")
+        self.bank = bank if bank is not None else load_or_generate(config, sc.bank.settings(), cache_dir=cache_dir,
+                                                                   compile=compile)
         self.layout = layout if layout is not None else sc.layout()
         self.probe_graph = graph if graph is not None else sc.probe_graph(self.layout)
         if self.probe_graph.num_nodes != self.layout.num_probes:
@@ -142,12 +147,16 @@ class CylinderEnv:
         self.reset_at(torch.arange(self.num_envs))
         return self.observe()
 
+    def draw_phases(self, count: int) -> torch.Tensor:
+        """``count`` start phases drawn from ``episode.start_phases`` with :attr:`phase_generator` (as a reset does)."""
+        pick = torch.randint(len(self._phases_allowed), (count,), generator=self.phase_generator)
+        return self._phases_allowed[pick]
+
     def reset_at(self, indices, phases=None) -> None:
         """Restart the flows ``indices`` at bank ``phases`` (default: drawn from the allowed phases)."""
         idx = torch.as_tensor(indices, dtype=torch.long).reshape(-1)
         if phases is None:
-            pick = torch.randint(len(self._phases_allowed), (idx.numel(),), generator=self.phase_generator)
-            phases = self._phases_allowed[pick]
+            phases = self.draw_phases(idx.numel())
         phases = torch.as_tensor(phases, dtype=torch.long).reshape(-1)
         self.state = self.bank.reset_at(self.flow, self.state, idx.to(self.device), phases)
         self.phase[idx] = phases

@@ -193,6 +193,30 @@ def load(dtype=torch.float32, cache_dir=None):
     return fn
 
 
+class _Split:
+    """Runs ``run(k)`` for ``k < parts``: part 0 on the calling thread, the others on a pool kept between calls.
+
+    The kernel runs without the GIL, so the parts run at once; returns part 0's result.
+    """
+
+    def __init__(self):
+        self._pool, self._size = None, 0
+
+    def __call__(self, run, parts: int):
+        if parts == 1:
+            return run(0)
+        if self._size < parts - 1:
+            if self._pool is not None:
+                self._pool.shutdown(wait=False)
+            self._pool = ThreadPoolExecutor(parts - 1, thread_name_prefix="afc-graph-lbm")
+            self._size = parts - 1
+        others = [self._pool.submit(run, k) for k in range(1, parts)]
+        first = run(0)
+        for job in others:
+            job.result()
+        return first
+
+
 @register
 class Native(Backend):
     """The step on the native kernel (CPU, float32/float64).
@@ -229,7 +253,7 @@ class Native(Backend):
         struct.scratch = self._keep["scratch"].data_ptr()
         self._struct = struct
         self._workers: list = []  # per extra thread: (Tables copy, its scratch buffer)
-        self._pool, self._pool_size = None, 0
+        self._split = _Split()
 
     def advance(self, populations: torch.Tensor, strength: torch.Tensor, command: torch.Tensor, n_steps: int,
                 blend: float, threads: int | None = None, out: torch.Tensor | None = None):
@@ -269,19 +293,9 @@ class Native(Backend):
             return self._fn(ctypes.byref(struct), hi - lo, n_steps, ptrs[0], ptrs[1], ptrs[2], ptrs[3], ptrs[4],
                             blend, ptrs[5], ptrs[6])
 
-        if parts == 1:
-            which = run(0)
-        else:
+        if parts > 1:
             self._add_workers(parts - 1)
-            if self._pool_size < parts - 1:
-                if self._pool is not None:
-                    self._pool.shutdown(wait=False)
-                self._pool = ThreadPoolExecutor(parts - 1, thread_name_prefix="afc-graph-lbm")
-                self._pool_size = parts - 1
-            others = [self._pool.submit(run, k) for k in range(1, parts)]
-            which = run(0)
-            for job in others:
-                job.result()
+        which = self._split(run, parts)
         return bufs[which], q, forces, strengths
 
     def _add_workers(self, count: int) -> None:
@@ -333,7 +347,7 @@ class NativeBlocks:
             *[ctypes.addressof(c) for c in self._couplings])
         self._offsets = (ctypes.c_int64 * len(offsets))(*offsets)
         self._tables_ptrs: list = []  # per thread: the blocks' Tables pointers
-        self._pool, self._pool_size = None, 0
+        self._split = _Split()
 
     def _tables_for(self, threads: int):
         while len(self._tables_ptrs) < threads:
@@ -370,16 +384,5 @@ class NativeBlocks:
             self._fn(tables[k], self._coupling_ptrs, len(self.natives), self._offsets, self.size, hi - lo, n_steps,
                      ptrs[0], ptrs[1], ptrs[2], ptrs[3], ptrs[4], blend, ptrs[5], ptrs[6])
 
-        if parts == 1:
-            run(0)
-        else:
-            if self._pool_size < parts - 1:
-                if self._pool is not None:
-                    self._pool.shutdown(wait=False)
-                self._pool = ThreadPoolExecutor(parts - 1, thread_name_prefix="afc-graph-lbm")
-                self._pool_size = parts - 1
-            others = [self._pool.submit(run, k) for k in range(1, parts)]
-            run(0)
-            for job in others:
-                job.result()
+        self._split(run, parts)
         return out, q, forces, strengths

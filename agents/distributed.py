@@ -42,7 +42,7 @@ class RolloutWorker:
         from .policies import Critic, make_policy
 
         sc = scenario_from_dict(scenario, source="<learner>")
-        self.env = afc_graph.make_env(sc, num_envs=num_envs, device=device, compile=compile, bank=bank)
+        self.env = afc_graph.make_env(sc, num_envs=num_envs, device=device, compile=compile, start_bank=bank)
         n, f = self.env.num_nodes, self.env.num_features
         self.actor = make_policy(policy, n, f, sc.observation.features).to(self.env.device)
         self.critic = Critic(n, f, features=sc.observation.features).to(self.env.device)

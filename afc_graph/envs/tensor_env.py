@@ -39,8 +39,9 @@ class CylinderEnv:
             ``"native"``, ``"inductor"``.
         cache_dir: start-state bank cache (default: the user's cache directory).
         layout, graph: replace the scenario's probe layout and graph (invariance experiments).
-        bank: a :class:`~afc_graph.solver.bank.StartBank` to start from instead of the cached one (it must
-            belong to the scenario's solver configuration; rollout workers get the learner's this way).
+        start_bank: a :class:`~afc_graph.solver.bank.StartBank` to start from instead of the cached one (it
+            must belong to the scenario's solver configuration; rollout workers get the learner's this way).
+            (``bank=...`` stays the scenario override of the ``[bank]`` settings.)
         **overrides: scenario overrides (``t_end=2.0``, ``cells_per_diameter=12``, ...).
 
     Shapes:
@@ -50,7 +51,7 @@ class CylinderEnv:
 
     def __init__(self, scenario: Scenario | str = "cylinder11", num_envs: int = 1, device="cpu",
                  dtype=torch.float32, compile: bool | str = True, cache_dir=None, layout: ProbeLayout | None = None,
-                 graph: ProbeGraph | None = None, bank=None, **overrides):
+                 graph: ProbeGraph | None = None, start_bank=None, **overrides):
         self.scenario = load_scenario(scenario, **overrides) if isinstance(scenario, (str, bytes)) or \
             hasattr(scenario, "__fspath__") else scenario
         if not isinstance(num_envs, int) or num_envs < 1:
@@ -62,10 +63,11 @@ class CylinderEnv:
         self.cache_dir = cache_dir
         self.flow = CylinderFlow(config, device=device, dtype=dtype, compile=compile)
         self.device, self.dtype = self.flow.device, dtype
-        if bank is not None and bank.config != config:
-            raise ValueError("CylinderEnv.bank: the bank belongs to another solver configuration than the scenario's")
-        self.bank = bank if bank is not None else load_or_generate(config, sc.bank.settings(), cache_dir=cache_dir,
-                                                                   compile=compile)
+        if start_bank is not None and start_bank.config != config:
+            raise ValueError("CylinderEnv.start_bank: the bank belongs to another solver configuration than the "
+                             "scenario's")
+        self.bank = start_bank if start_bank is not None else load_or_generate(
+            config, sc.bank.settings(), cache_dir=cache_dir, compile=compile)
         self.layout = layout if layout is not None else sc.layout()
         self.probe_graph = graph if graph is not None else sc.probe_graph(self.layout)
         if self.probe_graph.num_nodes != self.layout.num_probes:

@@ -78,7 +78,7 @@ def test_a_killed_worker_is_replaced_and_its_share_rerun(tmp_path, local_cluster
     killer.join()
     assert pool.restarts == 1 and ray.get(pool.workers[1].pid.remote()) != victim
     for k, v in expected.items():
-        assert torch.equal(got[k], v), k
+        assert k == "seconds" or torch.equal(got[k], v), k
 
 
 def test_a_hung_worker_times_out_and_is_replaced(tmp_path, local_cluster, trainers):
@@ -92,7 +92,7 @@ def test_a_hung_worker_times_out_and_is_replaced(tmp_path, local_cluster, traine
     got = pool.collect(trainer.actor, trainer.critic, phases, noise)
     assert time.monotonic() - start < 60 and pool.restarts == 1
     for k, v in expected.items():
-        assert torch.equal(got[k], v), k
+        assert k == "seconds" or torch.equal(got[k], v), k
 
 
 def test_a_diverging_flow_in_a_worker_fails_the_iteration_naming_it(tmp_path, local_cluster, trainers):

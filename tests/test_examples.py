@@ -35,3 +35,10 @@ def test_torchrl_mappo_trains_a_few_iterations():
                                       "--t-end", "1", "--fast-grid"])
     assert [row["iteration"] for row in history] == [1, 2]
     assert all(abs(row["mean_reward"]) < 10 for row in history)
+
+
+def test_rllib_multi_agent_ppo_with_one_shared_policy():
+    pytest.importorskip("ray.rllib")
+    history = _main("rllib_shared_ppo")(["--iterations", "1", "--t-end", "1", "--fast-grid", "--batch", "64"])
+    assert history[0]["iteration"] == 1 and history[0]["env_steps"] >= 64
+    assert history[0]["episode_return_mean"] is None or history[0]["episode_return_mean"] < 0

@@ -57,20 +57,15 @@ class CylinderGymEnv(gymnasium.Env):
             self.action_space.seed(int(seed))
         phase = (options or {}).get("phase")
         self.core.reset_at([0], None if phase is None else [int(phase)])
-        stats = self.core.bank.uncontrolled
-        info = {"phase": int(self.core.phase[0]), "time": 0.0, "drag": float(stats["mean_cd"]),
-                "lift": float(stats["mean_cl"]), "jet_strength": 0.0}
-        return self._observation(), info
+        return self._observation(), self.core.summary(0)
 
     def step(self, action):
         a = np.asarray(action, dtype=np.float32)
         if a.size != 1:
             raise ValueError(f"CylinderGymEnv.step: the action has shape {a.shape}; allowed: one number, shape (1,)")
         obs, reward, terminated, truncated, info = self.core.step(torch.as_tensor(a.reshape(1)))
-        out = {"phase": int(self.core.phase[0]), "time": float(info["time"][0]),
-               "drag": float(info["drag_mean"][0]), "lift": float(info["lift_mean"][0]),
-               "jet_strength": float(info["jet_strength"][0])}
-        return self._observation(obs), float(reward[0]), bool(terminated[0]), bool(truncated[0]), out
+        return (self._observation(obs), float(reward[0]), bool(terminated[0]), bool(truncated[0]),
+                self.core.summary(0, info))
 
     def _observation(self, obs: torch.Tensor | None = None) -> np.ndarray:
         obs = self.core.observe() if obs is None else obs
@@ -85,16 +80,11 @@ class CylinderGymEnv(gymnasium.Env):
 
     def __getstate__(self):
         """Pickled as its arguments and its run state; the solver (native kernel included) is rebuilt on load."""
-        return {"args": self._init_args, "core_state": self.core.state, "action_count": self.core.action_count,
-                "phase": self.core.phase, "generator": self.core.phase_generator.get_state(),
-                "reward": (self.core.reward_fn.mean_drag, self.core.reward_fn.mean_lift)}
+        return {"args": self._init_args, "run": self.core.run_state()}
 
     def __setstate__(self, data):
         scenario, render_mode, device, compile, cache_dir, overrides = data["args"]
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # warned when first built
             self.__init__(scenario, render_mode, device, compile, cache_dir, **overrides)
-        self.core.state, self.core.action_count, self.core.phase = data["core_state"], data["action_count"], \
-            data["phase"]
-        self.core.phase_generator.set_state(data["generator"])
-        self.core.reward_fn.mean_drag, self.core.reward_fn.mean_lift = data["reward"]
+        self.core.load_run_state(data["run"])

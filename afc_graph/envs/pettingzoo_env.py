@@ -124,9 +124,7 @@ class CylinderParallelEnv(ParallelEnv):
         self.core.reset_at([0], None if phase is None else [int(phase)])
         self.agents = list(self.possible_agents)
         obs = self._split(self.core.observe())
-        stats = self.core.bank.uncontrolled
-        info = {"phase": int(self.core.phase[0]), "time": 0.0, "drag": float(stats["mean_cd"]),
-                "lift": float(stats["mean_cl"]), "jet_strength": 0.0}
+        info = self.core.summary(0)
         return obs, {a: dict(info) for a in self.agents}
 
     def step(self, actions):
@@ -147,9 +145,7 @@ class CylinderParallelEnv(ParallelEnv):
         obs = self._split(obs_t)
         r = float(reward[0])
         term, trunc = bool(terminated[0]), bool(truncated[0])
-        shared = {"phase": int(self.core.phase[0]), "time": float(info["time"][0]),
-                  "drag": float(info["drag_mean"][0]), "lift": float(info["lift_mean"][0]),
-                  "jet_strength": float(info["jet_strength"][0])}
+        shared = self.core.summary(0, info)
         agents = self.agents
         rewards = {a: r for a in agents}
         terminations = {a: term for a in agents}
@@ -189,10 +185,7 @@ class CylinderParallelEnv(ParallelEnv):
     def __getstate__(self):
         """Pickled as its arguments and its run state: the solver (native kernel included) is rebuilt on load."""
         return {"args": self._init_args, "agents": list(self.agents), "last_obs": self._last_obs,
-                "core_state": self.core.state, "action_count": self.core.action_count, "phase": self.core.phase,
-                "generator": self.core.phase_generator.get_state(),
-                "reward": (self.core.reward_fn.mean_drag, self.core.reward_fn.mean_lift),
-                "act_space": self._act_space}
+                "run": self.core.run_state(), "act_space": self._act_space}
 
     def __setstate__(self, data):
         scenario, render_mode, device, compile, cache_dir, layout, graph, state_format, max_cycles, overrides = \
@@ -202,10 +195,7 @@ class CylinderParallelEnv(ParallelEnv):
             self.__init__(scenario, render_mode, device, compile, cache_dir, layout, graph, state_format, max_cycles,
                           **overrides)
         self.agents, self._last_obs = data["agents"], data["last_obs"]
-        self.core.state, self.core.action_count, self.core.phase = data["core_state"], data["action_count"], \
-            data["phase"]
-        self.core.phase_generator.set_state(data["generator"])
-        self.core.reward_fn.mean_drag, self.core.reward_fn.mean_lift = data["reward"]
+        self.core.load_run_state(data["run"])
         self._act_space = data["act_space"]
 
 

@@ -120,6 +120,30 @@ class CylinderEnv:
                              f"observation.features: {list(columns)}")
         return columns[name]
 
+    def summary(self, index: int, info: dict | None = None) -> dict:
+        """Flow ``index`` as plain numbers: its start phase, t*, C_D and C_L (means over the last control
+        interval, from a :meth:`step`'s ``info``; without one, before any step, the uncontrolled means from
+        the bank) and Q / Q_ref. The adapters' info dicts, the same keys at reset and at every step."""
+        if info is None:
+            stats = self.bank.uncontrolled
+            return {"phase": int(self.phase[index]), "time": 0.0, "drag": float(stats["mean_cd"]),
+                    "lift": float(stats["mean_cl"]), "jet_strength": 0.0}
+        return {"phase": int(self.phase[index]), "time": float(info["time"][index]),
+                "drag": float(info["drag_mean"][index]), "lift": float(info["lift_mean"][index]),
+                "jet_strength": float(info["jet_strength"][index])}
+
+    def run_state(self) -> dict:
+        """What changes while the env runs (flows, step counts, phases, the phase generator, the reward's
+        averages): with the scenario it rebuilds an equal env (the adapters pickle this way)."""
+        return {"state": self.state, "action_count": self.action_count, "phase": self.phase,
+                "generator": self.phase_generator.get_state(),
+                "reward": (self.reward_fn.mean_drag, self.reward_fn.mean_lift)}
+
+    def load_run_state(self, data: dict) -> None:
+        self.state, self.action_count, self.phase = data["state"], data["action_count"], data["phase"]
+        self.phase_generator.set_state(data["generator"])
+        self.reward_fn.mean_drag, self.reward_fn.mean_lift = data["reward"]
+
     def observation_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """Bounds ``(N, F)`` (low, high) of every observation a flow in the solver's physical range can give.
 

@@ -198,6 +198,7 @@ class CylinderFlow:
         n_steps = int(n_steps)
         if n_steps > 0:
             f, q, forces, strength = self.stepper.advance(f, q, command, n_steps, self._blend)
+            self._after_steps(f)
         else:
             forces, strength = f.new_empty(f.shape[0], 0, 2), f.new_empty(f.shape[0], 0)
         forces *= self._force_scale
@@ -212,6 +213,9 @@ class CylinderFlow:
             except SimulationDiverged as exc:
                 raise self._first_bad_step(state, command, n_steps, exc) from None
         return new, StepRecord(forces[..., 0], forces[..., 1], strength)
+
+    def _after_steps(self, populations: torch.Tensor) -> None:
+        """Hook on the new populations of an ``advance`` call, before they are checked (a refined grid's ghosts)."""
 
     def _first_bad_step(self, state: FlowState, command, n_steps: int, found: SimulationDiverged):
         """The divergence located to the first solver step whose state is out of range.

@@ -24,7 +24,7 @@ import torch
 
 from . import backends
 from .config import SolverConfig
-from .flow import CylinderFlow, FlowState, ProbeStencil, SimulationDiverged, _check_compile, initial_populations
+from .flow import CylinderFlow, FlowState, ProbeStencil, _check_compile, initial_populations
 from .geometry import Block, Geometry, blocks, build_geometry
 from .interface import Interface
 from .lattice import CS2, MIRROR_Y, moments
@@ -103,20 +103,9 @@ class RefinedFlow(CylinderFlow):
     def finest(self, state: FlowState) -> torch.Tensor:
         return self.block_populations(state)[0].contiguous()
 
-    def advance(self, state: FlowState, command: torch.Tensor, n_steps: int, check: bool = True):
-        new, record = super().advance(state, command, n_steps, check=False)
-        if int(n_steps) > 0:  # (with no step, new holds the caller's tensor)
-            self._refresh(new.populations)
-        if check:
-            try:
-                self.check(new, torch.stack([record.drag, record.lift], dim=-1))
-            except SimulationDiverged as exc:
-                raise self._first_bad_step(state, torch.as_tensor(command, dtype=self.dtype, device=self.device)
-                                           .reshape(-1).expand(state.batch_size), int(n_steps), exc) from None
-        return new, record
-
-    def _refresh(self, populations: torch.Tensor) -> None:
-        """The ghost columns set to plausible states (in place): see :meth:`Interface.refresh`."""
+    def _after_steps(self, populations: torch.Tensor) -> None:
+        """The ghost columns set to plausible states (in place, for probes, plots and the check): see
+        :meth:`Interface.refresh`."""
         parts = self.block_populations(FlowState(populations, populations, populations))
         for iface, (fine, coarse) in zip(self.interfaces, zip(parts, parts[1:])):
             iface.refresh(fine, coarse)

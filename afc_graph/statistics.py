@@ -1,6 +1,6 @@
 """Statistics of force time series: means, oscillation amplitudes, Strouhal numbers, improvement factors.
 
-Definitions follow SPEC.md section 7: the oscillation amplitude is the mean of the
+Definitions (docs/training.md, "Evaluation"): the oscillation amplitude is the mean of the
 peak values of ``|C - <C>|``; the Strouhal number ``St = f D / U_b`` comes from the
 zero crossings of ``C_L - <C_L>``.
 """
@@ -87,6 +87,6 @@ def summarize(t: np.ndarray, drag: np.ndarray, lift: np.ndarray) -> dict:
 
 
 def improvement_factor(uncontrolled: float, controlled: float, symmetric: float) -> float:
-    """``r_X = (<C_X>_nc - <C_X>_afc) / (<C_X>_nc - <C_X>_sym) - 1`` (SPEC.md section 7)."""
+    """``r_X = (<C_X>_nc - <C_X>_afc) / (<C_X>_nc - <C_X>_sym) - 1`` (docs/training.md)."""
     denom = uncontrolled - symmetric
     return float("nan") if denom == 0 or not math.isfinite(denom) else (uncontrolled - controlled) / denom - 1.0

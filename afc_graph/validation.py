@@ -1,4 +1,4 @@
-"""Validation of the solver against the reference numbers of SPEC.md section 2.
+"""Validation of the solver against the reference numbers in docs/validation.md.
 
 ``validate(...)`` runs the uncontrolled case (perturbed Poiseuille start, warm-up,
 statistics window), the symmetric steady case and a jet-flux measurement, and

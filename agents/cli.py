@@ -34,16 +34,21 @@ def _cmd_train(args) -> int:
         from .evaluate import evaluate
 
         summary = evaluate(trainer.ckpt_path, args.out, t_end=args.eval_t_end, device=args.device,
-                           cache_dir=args.cache_dir, compile=args.compile)
+                           cache_dir=args.cache_dir, compile=args.compile, animation=args.animation)
         print(json.dumps({"evaluation": summary["windows"]}))
     return 0
+
+
+def _animation_flag(parser) -> None:
+    parser.add_argument("--no-animation", dest="animation", action="store_false",
+                        help="leave out wake.gif, the animation of both wakes (it takes a few seconds)")
 
 
 def _cmd_evaluate(args) -> int:
     from .evaluate import evaluate
 
     summary = evaluate(args.checkpoint, args.out, t_end=args.t_end, phase=args.phase, device=args.device,
-                       cache_dir=args.cache_dir, compile=args.compile)
+                       cache_dir=args.cache_dir, compile=args.compile, animation=args.animation)
     print(json.dumps(summary))
     return 0
 
@@ -135,6 +140,7 @@ def build_parser() -> argparse.ArgumentParser:
                    "is never overwritten)")
     t.add_argument("--evaluate", action="store_true", help="evaluate the final policy and write the report")
     t.add_argument("--eval-t-end", type=float, default=100.0, help="evaluation length with --evaluate (t*)")
+    _animation_flag(t)
     common_flags(t)
     t.set_defaults(func=_cmd_train)
 
@@ -143,6 +149,7 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--t-end", type=float, default=100.0, help="simulated t* (default 100)")
     e.add_argument("--phase", type=int, default=0, help="bank phase to start from (default 0)")
     e.add_argument("--out", required=True)
+    _animation_flag(e)
     common_flags(e)
     e.set_defaults(func=_cmd_evaluate)
 

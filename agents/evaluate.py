@@ -1,7 +1,8 @@
-"""Greedy evaluation of a trained policy against the uncontrolled and symmetric baselines (SPEC.md section 7).
+"""Greedy evaluation of a trained policy against the uncontrolled and symmetric baselines (docs/training.md).
 
 Writes ``evaluation.json`` and ``evaluation.md`` (mean, oscillation amplitude and improvement factors r_D, r_F
-over t* in [10, 20] and [50, 100]) and the figures ``timeseries.png``, ``flowfield.png``, ``training.png``.
+over t* in [10, 20] and [50, 100]), the figures ``timeseries.png``, ``flowfield.png`` (|u| and vorticity),
+``training.png`` and the animation ``wake.gif`` (both wakes side by side with C_D(t) and Q(t)).
 """
 
 from __future__ import annotations
@@ -21,18 +22,34 @@ from .ppo import load_checkpoint, policy_from_checkpoint
 WINDOWS = ((10.0, 20.0), (50.0, 100.0))
 
 
-def rollout(env, policy, t_end: float, phase: int = 0, field_window=(50.0, 100.0)):
+#: Animation frames: one every FRAME_DT t* (a shedding period is about 3.3 t*), over the last FRAME_SPAN t*.
+FRAME_DT, FRAME_SPAN = 0.25, 10.0
+
+
+def vorticity(u: np.ndarray, cells_per_diameter: int) -> np.ndarray:
+    """Vorticity ω = ∂u_y/∂x − ∂u_x/∂y in U_b / D of velocity fields ``u`` ``(..., 2, nx, ny)`` in U_b."""
+    h = 1.0 / cells_per_diameter
+    return np.gradient(u[..., 1, :, :], h, axis=-2) - np.gradient(u[..., 0, :, :], h, axis=-1)
+
+
+def rollout(env, policy, t_end: float, phase: int = 0, field_window=(50.0, 100.0), frames: bool = False):
     """Greedy closed loop in flow 0 and the uncontrolled flow in flow 1 of a 2-flow env, from bank ``phase``.
 
     Returns per-step series ``t, cd (2, T), cl (2, T), q (2, T)`` and the instantaneous and time-averaged
     velocity fields of the controlled flow. The average runs over ``field_window``, or over the second half
-    of the run where the run ends before the window does (``u_window`` says which).
+    of the run where the run ends before the window does (``u_window`` says which). With ``frames``, also
+    the velocity fields of both flows every :data:`FRAME_DT` over the run's last :data:`FRAME_SPAN` t*
+    (``frames`` ``(K, 2 flows, 2, nx, ny)`` float32 and their times ``frame_t``), for the animation.
     """
     if t_end < field_window[1]:
         field_window = (t_end / 2, t_end)
     env.reset_at([0, 1], [phase, phase])
-    steps = round(t_end / env.scenario.episode.control_interval)
+    interval = env.scenario.episode.control_interval
+    steps = round(t_end / interval)
+    frame_every = max(1, round(FRAME_DT / interval))
+    first_frame = steps - min(steps, round(FRAME_SPAN / interval))
     series = {"cd": [], "cl": [], "q": []}
+    snapshots, snapshot_t = [], []
     mean_u = None
     count = 0
     for k in range(steps):
@@ -46,16 +63,25 @@ def rollout(env, policy, t_end: float, phase: int = 0, field_window=(50.0, 100.0
         series["cl"].append(rec.lift.cpu())
         series["q"].append(rec.jet_strength.cpu() / env.flow.geometry.q_ref)
         t_now = float(info["time"][0])
-        if field_window[0] <= t_now <= field_window[1] + 1e-9 or (k == steps - 1 and mean_u is None):
+        averaged = field_window[0] <= t_now <= field_window[1] + 1e-9 or (k == steps - 1 and mean_u is None)
+        framed = frames and k >= first_frame and (steps - 1 - k) % frame_every == 0
+        if averaged or framed:
             _, ux, uy = env.flow.macroscopic(env.state)
-            u = torch.stack([ux[0], uy[0]])
-            mean_u = u if mean_u is None else mean_u + u
+            both = torch.stack([ux, uy], dim=1)  # (2 flows, 2, nx, ny)
+        if averaged:
+            mean_u = both[0] if mean_u is None else mean_u + both[0]
             count += 1
+        if framed:
+            snapshots.append(both.float().cpu().numpy())
+            snapshot_t.append(t_now)
     cd, cl, q = (torch.cat(series[k], dim=1).double().numpy() for k in ("cd", "cl", "q"))
     t = np.arange(1, cd.shape[1] + 1) * env.flow.config.dt
     _, ux, uy = env.flow.macroscopic(env.state)
-    return {"t": t, "cd": cd, "cl": cl, "q": q, "u_now": torch.stack([ux[0], uy[0]]).numpy(),
-            "u_mean": (mean_u / count).numpy(), "u_window": field_window}
+    out = {"t": t, "cd": cd, "cl": cl, "q": q, "u_now": torch.stack([ux[0], uy[0]]).cpu().numpy(),
+           "u_mean": (mean_u / count).cpu().numpy(), "u_window": field_window}
+    if frames:
+        out["frames"], out["frame_t"] = np.stack(snapshots), np.array(snapshot_t)
+    return out
 
 
 def strict_json(obj):
@@ -111,11 +137,15 @@ def markdown(table: dict, title: str) -> str:
 
 
 def evaluate(checkpoint, out_dir, t_end: float = 100.0, phase: int = 0, device="cpu", cache_dir=None,
-             compile: bool = False) -> dict:
+             compile: bool = False, animation: bool = True) -> dict:
+    """Greedy rollout of ``checkpoint`` beside the uncontrolled flow; writes the report into ``out_dir``.
+
+    ``animation``: also write ``wake.gif`` (vorticity of both wakes with C_D(t) and Q(t)).
+    """
     ckpt = load_checkpoint(checkpoint)
     policy, scenario, cfg = policy_from_checkpoint(ckpt, device=device)
     env = afc_graph.make_env(scenario, num_envs=2, device=device, cache_dir=cache_dir, compile=compile)
-    res = rollout(env, policy, t_end, phase)
+    res = rollout(env, policy, t_end, phase, frames=animation)
     # The drag floor: the scenario's reward.cd_min when set explicitly, else the bank's symmetric drag
     # at the same resolution (they differ only where the scenario file says why).
     floor = env.reward_fn.cd_min if scenario.reward.kind == "relative_drag" else env.bank.symmetric_cd
@@ -135,5 +165,7 @@ def evaluate(checkpoint, out_dir, t_end: float = 100.0, phase: int = 0, device="
     figures.time_series(res, floor, scenario.episode.t_end, out / "timeseries.png",
                         f"{cfg.policy.upper()} ({scenario.name})")
     figures.flow_field(env, res, out / "flowfield.png")
+    if animation:
+        figures.wake_animation(env, res, out / "wake.gif", f"{cfg.policy.upper()} policy")
     figures.training_curves([(cfg.policy.upper(), ckpt["history"])], out / "training.png")
     return summary

@@ -27,29 +27,109 @@ def time_series(res, symmetric_cd, training_t_end, path, label):
     plt.close(fig)
 
 
-def flow_field(env, res, path):
-    plt = _plt()
+def _field_frame(env, shape):
+    """Extent, grid and cylinder of a field of ``shape`` ``(nx, ny)`` at the finest resolution, in D."""
     geo = env.flow.geometry
-    nx, ny = np.asarray(res["u_now"]).shape[1:]  # the field spans the channel at the finest resolution
+    nx, ny = shape
     length, height = nx / geo.n, ny / geo.n
     xc, yc = np.array(geo.cylinder_centre) / geo.n
-    x = (np.arange(nx) + 0.5) / geo.n
-    y = (np.arange(ny) + 0.5) / geo.n
-    fig, axes = plt.subplots(2, 1, figsize=(9, 4.6))
+    return (length, height), ((np.arange(nx) + 0.5) / geo.n, (np.arange(ny) + 0.5) / geo.n), (xc, yc), geo.n
+
+
+#: Colour limits of the vorticity plots, U_b / D (the shear layers peak higher; the wake is what matters).
+OMEGA_LIMIT = 5.0
+
+
+def _decorate(ax, plt, size, centre, title):
+    ax.add_patch(plt.Circle(centre, 0.5, color="0.8"))
+    ax.set_xlim(0, min(size[0], centre[0] + 10))
+    ax.set_ylim(0, size[1])
+    ax.set_title(title, fontsize=9)
+    ax.set_aspect("equal")
+
+
+def flow_field(env, res, path):
+    """|u| (with the u_x = 0 contour) and vorticity, instantaneous and time-averaged, of the controlled flow."""
+    from .evaluate import vorticity
+
+    plt = _plt()
+    size, (x, y), centre, n = _field_frame(env, np.asarray(res["u_now"]).shape[1:])
+    extent = (0, size[0], 0, size[1])
+    fig, axes = plt.subplots(2, 2, figsize=(15, 4.8))
     lo, hi = res.get("u_window", (50.0, 100.0))
-    averaged = f"averaged over t* in [{lo:g}, {hi:g}]"
-    for ax, u, title in ((axes[0], res["u_now"], "instantaneous"), (axes[1], res["u_mean"], averaged)):
-        speed = np.hypot(u[0], u[1]).T
-        im = ax.imshow(speed, origin="lower", extent=(0, length, 0, height), cmap="viridis", vmin=0, vmax=2)
+    for row, (u, when) in enumerate(((res["u_now"], "instantaneous"),
+                                     (res["u_mean"], f"averaged over t* in [{lo:g}, {hi:g}]"))):
+        ax = axes[row, 0]
+        im = ax.imshow(np.hypot(u[0], u[1]).T, origin="lower", extent=extent, cmap="viridis", vmin=0, vmax=2)
         ax.contour(x, y, u[0].T, levels=[0.0], colors="white", linewidths=0.8)  # u_x = 0: recirculation
-        ax.add_patch(plt.Circle((xc, yc), 0.5, color="0.8"))
-        ax.set_xlim(0, min(length, xc + 10))
-        ax.set_title(f"|u| / U_b, {title} (white: u_x = 0)", fontsize=9)
-        ax.set_aspect("equal")
+        _decorate(ax, plt, size, centre, f"|u| / U_b, {when} (white: u_x = 0)")
+        fig.colorbar(im, ax=ax, fraction=0.02)
+        ax = axes[row, 1]
+        im = ax.imshow(vorticity(np.asarray(u), n).T, origin="lower", extent=extent, cmap="RdBu_r",
+                       vmin=-OMEGA_LIMIT, vmax=OMEGA_LIMIT)
+        _decorate(ax, plt, size, centre, f"vorticity ω D / U_b, {when}")
         fig.colorbar(im, ax=ax, fraction=0.02)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def wake_animation(env, res, path, label, fps: int = 8):
+    """GIF: the controlled and uncontrolled wakes (vorticity) side by side, C_D(t) and Q(t) below with a cursor.
+
+    Needs ``res`` from ``rollout(..., frames=True)``. The axes are drawn once; each frame redraws only the
+    fields, the cylinders, the cursors and the time (Agg blitting), and Pillow writes the GIF.
+    """
+    from PIL import Image
+
+    from .evaluate import vorticity
+
+    plt = _plt()
+    frames, frame_t = res["frames"], res["frame_t"]
+    size, _, centre, n = _field_frame(env, frames.shape[-2:])
+    keep = int(min(frames.shape[-2], round((centre[0] + 10) * n)))  # the plotted part of the channel
+    omega = vorticity(frames[..., :keep, :], n)  # (K, 2 flows, nx, ny)
+    size = (keep / n, size[1])
+    fig = plt.figure(figsize=(10, 5.2), dpi=70)
+    grid = fig.add_gridspec(3, 2, height_ratios=[1.2, 1, 1])
+    animated = []  # (axes, artist): redrawn on every frame, in this order
+    for col, name in enumerate((label, "uncontrolled")):
+        ax = fig.add_subplot(grid[0, col])
+        im = ax.imshow(omega[0, col].T, origin="lower", extent=(0, size[0], 0, size[1]), cmap="RdBu_r",
+                       vmin=-OMEGA_LIMIT, vmax=OMEGA_LIMIT, animated=True)
+        _decorate(ax, plt, size, centre, f"{name}: vorticity ω D / U_b")
+        ax.patches[-1].set_animated(True)  # the cylinder, drawn over the field
+        animated += [(ax, im), (ax, ax.patches[-1])]
+    cursors = []
+    for row, (key, name) in enumerate((("cd", "$C_D$"), ("q", "$Q/Q_{ref}$")), start=1):
+        ax = fig.add_subplot(grid[row, :])
+        ax.plot(res["t"], res[key][1], color="0.4", lw=0.8, label="uncontrolled")
+        ax.plot(res["t"], res[key][0], color="tab:blue", lw=0.9, label=label)
+        ax.set_ylabel(name)
+        cursors.append(ax.axvline(frame_t[0], color="tab:red", lw=0.8, animated=True))
+        animated.append((ax, cursors[-1]))
+        if row == 1:
+            ax.legend(fontsize=7, loc="upper right")
+    ax.set_xlabel("$t^*$")
+    title = fig.suptitle("t* = 00.00", fontsize=9, animated=True)
+    fig.tight_layout()
+    canvas = fig.canvas
+    canvas.draw()  # everything that is not animated
+    background = canvas.copy_from_bbox(fig.bbox)
+    images = []
+    for k, t in enumerate(frame_t):
+        canvas.restore_region(background)
+        for (_, im), field in zip(animated[0:4:2], omega[k]):
+            im.set_data(field.T)
+        for c in cursors:
+            c.set_xdata([t, t])
+        title.set_text(f"t* = {t:.2f}")
+        for ax, artist in animated:
+            ax.draw_artist(artist)
+        fig.draw_artist(title)
+        images.append(Image.fromarray(np.asarray(canvas.buffer_rgba())[..., :3].copy()).quantize(colors=128))
+    plt.close(fig)
+    images[0].save(path, save_all=True, append_images=images[1:], duration=round(1000 / fps), loop=0)
 
 
 def training_curves(runs, path):

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The GPU checks of issue 2 in one prepared run, for a session that is lent a GPU:
+# The GPU checks in one prepared run, for a session that is lent a GPU:
 #
 #     bash benchmarks/gpu_check.sh          # on the device machine; writes $OUT (default results/gpu)
 #

@@ -1,3 +1,4 @@
+import importlib
 import os
 
 import pytest
@@ -11,6 +12,27 @@ torch.set_num_threads(max(1, min(2, os.cpu_count() or 1)))
 TEST_BANK = {"warmup": 30.0, "stats_window": 10.0, "symmetric_time": 20.0}
 #: The env and training tests run on the fast grid (the scenarios' accurate grid costs 25 times more).
 FAST = FAST_GRID
+#: Integrations whose pins clash with the ``[test]`` extra; CI runs their tests in a venv of their own.
+OWN_VENV = {"benchmarl"}
+
+
+def integration(module: str):
+    """Import an optional integration's ``module``, or skip the test where it is not installed.
+
+    Under CI (``CI=true``) a missing integration fails instead: CI never skips one. The libraries in
+    :data:`OWN_VENV` are the exception in the main venv; where ``AFC_GRAPH_REQUIRE`` names one (their own
+    venv's step in ``.ci/run``), it is required even outside CI.
+    """
+    top = module.split(".")[0]
+    required = top in os.environ.get("AFC_GRAPH_REQUIRE", "").split(",") or (
+        os.environ.get("CI", "").lower() == "true" and top not in OWN_VENV)
+    try:
+        return importlib.import_module(module)
+    except ImportError as err:
+        if required:
+            pytest.fail(f"the integration {module!r} is required here but cannot be imported: {err}")
+        pytest.skip(f"{module} is not installed" + (" (CI tests it in its own venv)" if top in OWN_VENV else ""),
+                    allow_module_level=True)
 
 
 @pytest.fixture(scope="session")

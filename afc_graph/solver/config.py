@@ -1,4 +1,4 @@
-"""Solver configuration: the physical set-up of SPEC.md section 2 and its discretisation."""
+"""Solver configuration: the physical set-up (docs/solver.md) and its discretisation."""
 
 from __future__ import annotations
 

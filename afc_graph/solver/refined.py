@@ -129,8 +129,10 @@ class RefinedFlow(CylinderFlow):
     def macroscopic(self, state: FlowState):
         """Pressure and velocity on the finest block's resolution over the whole channel, each ``(B, X, Y)``.
 
-        Coarser blocks are repeated onto it (each coarse node covers ``2^l x 2^l`` fine nodes); ghost
-        columns are left out, so ``X = config.length * cells_per_diameter``.
+        Coarser blocks are interpolated bilinearly onto it, block by block (each coarse node covers
+        ``2^l x 2^l`` fine nodes; nodes nearer a block's edge than the first coarse node take its value), so
+        that derived fields such as the vorticity show no staircase. Ghost columns are left out, so
+        ``X = config.length * cells_per_diameter``.
         """
         u = self.config.lattice_velocity
         fields = []
@@ -142,8 +144,7 @@ class RefinedFlow(CylinderFlow):
                 fluid = ~self._solid[: f.shape[2]]
                 p, ux, uy = p * fluid, ux * fluid, uy * fluid
             r = 2**lv
-            fields.append([q.repeat_interleave(r, 1).repeat_interleave(r, 2) / (1 if k == 0 else u)
-                           for k, q in enumerate((p, ux, uy))])
+            fields.append([_upsample(q, r) / (1 if k == 0 else u) for k, q in enumerate((p, ux, uy))])
         return tuple(torch.cat([fl[k] for fl in fields], dim=1) for k in range(3))
 
     # ------------------------------------------------------------------ probes
@@ -214,3 +215,11 @@ class _Blocks(backends.Backend):
         if parts[lv] is self._spare[lv]:
             self._spare[lv] = before  # read by nobody any more: the next step's buffer
         return q
+
+
+def _upsample(field: torch.Tensor, factor: int) -> torch.Tensor:
+    """``(B, X, Y)`` node values to ``(B, factor X, factor Y)``: bilinear between node centres, held at the edges."""
+    if factor == 1:
+        return field
+    return torch.nn.functional.interpolate(field[:, None], scale_factor=factor, mode="bilinear",
+                                           align_corners=False)[:, 0]

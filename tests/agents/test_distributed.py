@@ -8,12 +8,12 @@ import time
 import pytest
 import torch
 
-ray = pytest.importorskip("ray")
+from ..conftest import FAST, TEST_BANK, integration
+
+ray = integration("ray")
 
 from afc_graph.solver import SimulationDiverged  # noqa: E402
 from agents.ppo import PPOConfig, Trainer  # noqa: E402
-
-from ..conftest import FAST, TEST_BANK  # noqa: E402
 
 RUN = dict(num_envs=4, t_end=1.0, compile=True, overrides={"bank": TEST_BANK, "flow": FAST})
 

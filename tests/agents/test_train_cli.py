@@ -79,7 +79,7 @@ def test_train_kill_resume_and_evaluate_cli(tmp_path):
     row = summary["windows"]["t10-20"]
     assert set(row) >= {"controlled", "uncontrolled", "symmetric", "r_D", "r_F"}
     assert "r_D =" in (tmp_path / "ev" / "evaluation.md").read_text()
-    for name in ("timeseries.png", "flowfield.png", "training.png"):
+    for name in ("timeseries.png", "flowfield.png", "training.png", "wake.gif"):
         assert (tmp_path / "ev" / name).stat().st_size > 5000
 
 

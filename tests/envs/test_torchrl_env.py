@@ -1,9 +1,10 @@
 """TorchRL: the batched EnvBase against check_env_specs, partial resets, SerialEnv, and PettingZooWrapper."""
 
-import pytest
 import torch
 
-torchrl = pytest.importorskip("torchrl")
+from ..conftest import FAST, TEST_BANK, integration
+
+torchrl = integration("torchrl")
 
 from tensordict import TensorDict  # noqa: E402
 from torchrl.envs import SerialEnv  # noqa: E402
@@ -12,8 +13,6 @@ from torchrl.envs.utils import check_env_specs  # noqa: E402
 
 import afc_graph  # noqa: E402
 from afc_graph.envs.torchrl_env import GROUP, CylinderTorchRLEnv  # noqa: E402
-
-from ..conftest import FAST, TEST_BANK  # noqa: E402
 
 SHORT = {"t_end": 1.0, "bank": TEST_BANK, "flow": FAST}
 

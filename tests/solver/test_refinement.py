@@ -203,6 +203,19 @@ def test_probes_read_the_block_that_holds_them():
     assert pressure.shape == ux.shape == (1, 160, 66)
 
 
+def test_the_fields_interpolate_the_coarse_blocks_without_a_staircase():
+    """The fields at the finest resolution repeated each coarse node over 2 x 2 fine nodes, which put stripes
+    into the vorticity of every report. The start flow's Poiseuille profile u_x(y), seen through the coarse
+    block, now matches the uniform fine grid's to second order away from the walls."""
+    flow = CylinderFlow(SolverConfig(cells_per_diameter=16, refinement_ends=[4.0], **SHORT), dtype=torch.float64)
+    uniform = CylinderFlow(SolverConfig(cells_per_diameter=16, **SHORT), dtype=torch.float64)
+    _, ux, _ = flow.macroscopic(flow.initial_state(1))
+    _, ux_fine, _ = uniform.macroscopic(uniform.initial_state(1))
+    interior = (0, slice(4 * 16 + 2, 160 - 2), slice(2, -2))  # the coarse block, off its edges and the walls
+    gap = (ux[interior] - ux_fine[interior]).abs().max()
+    assert gap < 2e-3, gap  # a repeated node is off by du/dy h_coarse / 4, about 0.02 here
+
+
 def test_a_refined_run_converges_to_the_uniform_fine_result():
     """The steady symmetric drag (30 t*, last 2 t*; height 4 so that every block has whole rows): the
     refined grid lands within 1% of the uniform fine grid where the coarse grid is 13% off, and the

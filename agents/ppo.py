@@ -141,6 +141,27 @@ def collect(env, actor, critic, phases: torch.Tensor, noise: torch.Tensor) -> di
             "drag": drag_buf, "last_value": last_value}
 
 
+class _Clock:
+    """Wall and CPU seconds (all threads of the process) of each phase of an iteration."""
+
+    def __init__(self):
+        self.wall, self.cpu = {}, {}
+
+    def __call__(self, name, fn, *args):
+        wall, cpu = time.perf_counter(), time.process_time()
+        out = fn(*args)
+        self.wall[name], self.cpu[name] = time.perf_counter() - wall, time.process_time() - cpu
+        return out
+
+    @property
+    def total_wall(self) -> float:
+        return sum(self.wall.values())
+
+    def row(self) -> dict:
+        return {**{f"time/{k}_s": v for k, v in self.wall.items()},
+                **{f"time/{k}_cpu_s": v for k, v in self.cpu.items()}}
+
+
 def actor_lr(cfg: PPOConfig, iteration: int) -> float:
     frac = min(iteration / max(cfg.actor_lr_decay_iterations, 1), 1.0)
     return cfg.actor_lr + frac * (cfg.actor_lr_final - cfg.actor_lr)
@@ -301,11 +322,11 @@ class Trainer:
         # its last checkpoint (steps above self.iteration) and keeps the rest.
         writer = _tensorboard(self.out, purge_step=self.iteration + 1 if self.iteration else None)
         while self.iteration < cfg.iterations:
-            start = time.perf_counter()
-            data = self.rollout()
-            actor_stats = self.update_actor(data)
-            critic_stats = self.update_critic(data)
-            elapsed = time.perf_counter() - start
+            clock = _Clock()
+            data = clock("rollout", self.rollout)
+            actor_stats = clock("actor", self.update_actor, data)
+            critic_stats = clock("critic", self.update_critic, data)
+            elapsed = clock.total_wall
             self.iteration += 1
             row = {
                 "iteration": self.iteration,
@@ -322,6 +343,7 @@ class Trainer:
                 "losses/actor_epochs": actor_stats["actor_epochs"],
                 "losses/critic_epochs": critic_stats["critic_epochs"],
                 "time/iteration_s": elapsed,
+                **clock.row(),
             }
             self.history.append(row)
             save_checkpoint(self.ckpt_path, self._payload())
@@ -401,7 +423,8 @@ def policy_from_checkpoint(ckpt: dict, num_nodes: int | None = None, device="cpu
 def _write_csv(path: Path, rows: list[dict]) -> None:
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
     with os.fdopen(fd, "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        fields = list(dict.fromkeys(k for row in rows for k in row))  # a resumed run's older rows may lack some
+        w = csv.DictWriter(fh, fieldnames=fields, restval="")
         w.writeheader()
         w.writerows(rows)
     os.replace(tmp, path)

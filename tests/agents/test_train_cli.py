@@ -30,6 +30,22 @@ def test_checkpoint_is_self_contained_and_loads_weights_only(tmp_path):
     assert json.loads((tmp_path / "config.json").read_text())["ppo"]["num_envs"] == 2
 
 
+def test_each_iteration_logs_where_its_time_went_and_older_logs_resume(tmp_path):
+    """The per-phase timings are new columns: resuming a run whose older rows lack them must keep its log
+    (the CSV writer took its columns from the first row and refused the later ones)."""
+    trainer = Trainer(PPOConfig(iterations=1, **TINY), tmp_path, progress=False)
+    trainer.run()
+    row = trainer.history[-1]
+    phases = ("rollout", "actor", "critic")
+    assert all(row[f"time/{p}_s"] > 0 and row[f"time/{p}_cpu_s"] >= 0 for p in phases)
+    assert row["time/iteration_s"] == pytest.approx(sum(row[f"time/{p}_s"] for p in phases))
+    trainer.history[0] = {k: v for k, v in row.items() if not k.startswith("time/")}  # as an older version logged
+    trainer.cfg = PPOConfig(iterations=2, **TINY)
+    trainer.run()
+    lines = (tmp_path / "progress.csv").read_text().splitlines()
+    assert len(lines) == 3 and "time/rollout_s" in lines[0]
+
+
 def test_resumed_run_equals_uninterrupted_run(tmp_path):
     full = Trainer(PPOConfig(iterations=3, **TINY), tmp_path / "full", progress=False)
     full.run()

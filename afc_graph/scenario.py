@@ -66,6 +66,16 @@ LIMITS = {
 #: the ``--fast-grid`` flag of ``afc-graph train`` and ``afc-graph bank``.
 FAST_GRID = {"cells_per_diameter": 10, "lattice_velocity": 0.05, "refinement_ends": []}
 
+
+def grid_of(config) -> dict:
+    """The discretisation of a ``SolverConfig`` as ``[flow]`` overrides (the fields :data:`FAST_GRID` sets).
+
+    Applied to another scenario, it puts that scenario's geometry on the same grid: what a policy trained
+    on one scenario meets when it is moved to another (layout transfer, reflection on the centred case).
+    """
+    return {name: list(value) if isinstance(value, tuple) else value
+            for name, value in ((k, getattr(config, k)) for k in FAST_GRID)}
+
 #: Largest ``jets.max_strength`` (fraction of Q_ref) that ran stably, per (cells per diameter, lattice
 #: velocity; a refined grid counts as its finest block, 40:0.03:5,10 measured the same 0.15): constant and
 #: bang-bang jets from a developed flow for 20 t*

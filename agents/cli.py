@@ -59,6 +59,7 @@ def _cmd_invariance(args) -> int:
     import torch
 
     from afc_graph import invariance, load_scenario
+    from afc_graph.scenario import grid_of
 
     from . import figures
     from .policies import to_env_action
@@ -80,8 +81,7 @@ def _cmd_invariance(args) -> int:
             if args.transform == "permute":
                 rep = invariance.check_permutation(policy, scenario, seed=seed, phase=seed % phases, **kw)
             elif args.transform == "reflect":
-                centred = load_scenario(args.reflect_scenario, **{"flow": {"cells_per_diameter":
-                                                                          scenario.flow.cells_per_diameter}})
+                centred = load_scenario(args.reflect_scenario, flow=grid_of(scenario.flow))
                 rep = invariance.check_reflection(policy, centred, phase=seed % phases, **kw)
             elif args.transform == "rotate":
                 rep = invariance.check_rotation(policy, scenario, angle_deg=args.angle, phase=seed % phases, **kw)
@@ -89,8 +89,7 @@ def _cmd_invariance(args) -> int:
                 if cfg.policy == "mlp":
                     raise ValueError("invariance --transform layout=...: an MLP cannot take another probe layout "
                                      "(its input size is fixed); use a GCN checkpoint")
-                target = load_scenario(args.transform.split("=", 1)[1],
-                                       flow={"cells_per_diameter": scenario.flow.cells_per_diameter})
+                target = load_scenario(args.transform.split("=", 1)[1], flow=grid_of(scenario.flow))
                 rep = invariance.layout_transfer(policy, scenario, target, phase=seed % phases, **kw)
             reports.append((f"{cfg.policy.upper()} seed {seed}", rep, checkpoint))
     out = Path(args.out)

@@ -1,34 +1,59 @@
 #!/usr/bin/env bash
-# The paper's study at 10 cells/D on a 2-core CPU: train GCN and MLP (and a reflection-equivariant GCN),
-# evaluate them greedily, and run the invariance experiments. Not part of CI (about 1.5 h on 2 cores).
-# Figures and tables land in docs/experiments/ and are quoted in docs/training.md and docs/experiments.md.
+# The paper's study on the scenarios' accurate grid: GCN (3 seeds), MLP (2 seeds) and the reflection-
+# equivariant GCN (on the centred geometry) trained with the paper's PPO settings, 32 episodes per
+# iteration; greedy evaluation of each; the invariance experiments on those policies; the summary
+# (learning curves with the seed spread, plateau check, tables) by benchmarks/study_summary.py.
+#
+#   bash benchmarks/paper_study.sh            # the study, into docs/experiments/study/
+#   bash benchmarks/paper_study.sh --smoke    # every step on the fast grid with tiny budgets (CI runs it)
+#
+# Every training run resumes from the checkpoint in its directory (--resume), so the study spans working
+# sessions: rerun the script to continue. ITERATIONS (default 300) is each run's budget, WORKERS the Ray
+# rollout workers per run (docs/scaling.md; default 0: the native kernel on this machine's cores), STUDY
+# the output directory. Commit the run directories (checkpoints are small) when you stop.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 AFC=${AFC:-.venv/bin/afc-graph}
-export OMP_NUM_THREADS=1
-mkdir -p runs docs/experiments
+PYTHON=${PYTHON:-.venv/bin/python}
 
-# 1. training (GCN and MLP in parallel, one core each), then the equivariant GCN on the centred geometry
-$AFC train --policy gcn --iterations 60 --envs 16 --seed 0 --compile --out runs/learn_gcn --quiet > runs/learn_gcn.log &
-$AFC train --policy mlp --iterations 60 --envs 16 --seed 0 --compile --out runs/learn_mlp --quiet > runs/learn_mlp.log &
-wait
-$AFC train --scenario cylinder11_centred --policy egcn --iterations 20 --envs 16 --seed 0 --compile \
-    --out runs/learn_egcn --quiet > runs/learn_egcn.log &
+if [[ "${1:-}" == "--smoke" ]]; then
+  STUDY=${STUDY:-$(mktemp -d)}
+  TRAIN=(--fast-grid --envs 2 --t-end 1 --iterations 1)
+  EVAL=(--t-end 2 --no-animation)
+  INVARIANCE=(--t-end 1 --seeds 1)
+else
+  STUDY=${STUDY:-docs/experiments/study}
+  TRAIN=(--envs 32 --iterations "${ITERATIONS:-300}" --workers "${WORKERS:-0}")
+  EVAL=(--t-end 100)
+  INVARIANCE=(--t-end 20 --seeds 2)
+fi
+mkdir -p "$STUDY"
+echo "study in $STUDY" >&2
 
-# 2. greedy evaluation over t* in [0, 100] against the uncontrolled and symmetric baselines
-for p in gcn mlp; do
-  $AFC evaluate --checkpoint runs/learn_$p/checkpoint.pt --t-end 100 --out docs/experiments/eval_$p
-done
+run() {  # run POLICY SEED [SCENARIO]: train (resuming), then evaluate greedily
+  local policy=$1 seed=$2 scenario=${3:-cylinder11} out="$STUDY/$1_s$2"
+  $AFC train --scenario "$scenario" --policy "$policy" --seed "$seed" "${TRAIN[@]}" --out "$out" --resume --quiet \
+      > "$out.log"
+  $AFC evaluate --checkpoint "$out/checkpoint.pt" "${EVAL[@]}" --out "$out/eval" --quiet > /dev/null
+}
 
-# 3. shuffled probes and layout transfer
-$AFC invariance --checkpoint runs/learn_gcn/checkpoint.pt runs/learn_mlp/checkpoint.pt --transform permute \
-    --seeds 3 --t-end 20 --out docs/experiments/permute
+# 1. training and greedy evaluation (t* in [10, 20] and [50, 100] against the uncontrolled and symmetric flows)
+for seed in 0 1 2; do run gcn "$seed"; done
+for seed in 0 1; do run mlp "$seed"; done
+run egcn 0 cylinder11_centred
+
+# 2. invariance on these policies: shuffled probes, reflection, rotation, zero-shot layout transfer
+ckpt() { echo "$STUDY/$1/checkpoint.pt"; }
+$AFC invariance --checkpoint "$(ckpt gcn_s0)" "$(ckpt gcn_s1)" "$(ckpt gcn_s2)" "$(ckpt mlp_s0)" "$(ckpt mlp_s1)" \
+    --transform permute "${INVARIANCE[@]}" --out "$STUDY/permute" --quiet > /dev/null
+$AFC invariance --checkpoint "$(ckpt gcn_s0)" "$(ckpt egcn_s0)" "$(ckpt mlp_s0)" --transform reflect \
+    "${INVARIANCE[@]}" --out "$STUDY/reflect" --quiet > /dev/null
+$AFC invariance --checkpoint "$(ckpt gcn_s0)" "$(ckpt gcn_s1)" "$(ckpt gcn_s2)" --transform rotate --angle 30 \
+    "${INVARIANCE[@]}" --out "$STUDY/rotate" --quiet > /dev/null
 for target in wake9 ring random11; do
-  $AFC invariance --checkpoint runs/learn_gcn/checkpoint.pt --transform layout=$target --seeds 2 --t-end 20 \
-      --out docs/experiments/layout_$target
+  $AFC invariance --checkpoint "$(ckpt gcn_s0)" "$(ckpt gcn_s1)" "$(ckpt gcn_s2)" --transform "layout=$target" \
+      "${INVARIANCE[@]}" --out "$STUDY/layout_$target" --quiet > /dev/null
 done
-wait
 
-# 4. reflection (needs the equivariant GCN)
-$AFC invariance --checkpoint runs/learn_gcn/checkpoint.pt runs/learn_egcn/checkpoint.pt runs/learn_mlp/checkpoint.pt \
-    --transform reflect --seeds 2 --t-end 20 --out docs/experiments/reflect
+# 3. the summary: summary.md, summary.json, learning_curves.png
+$PYTHON benchmarks/study_summary.py "$STUDY"

@@ -2,7 +2,15 @@ import pytest
 import torch
 from torch_geometric.utils import to_undirected
 
-from agents.policies import Critic, GCNPolicy, MLPPolicy, ReflectionEquivariantGCN, action_distribution, make_policy
+from agents.policies import (
+    Critic,
+    GCNPolicy,
+    MLPPolicy,
+    ReflectionEquivariantGCN,
+    action_distribution,
+    batched_edge_index,
+    make_policy,
+)
 
 
 def _random_graph(n, gen):
@@ -13,6 +21,25 @@ def _random_graph(n, gen):
 
 def test_gcn_parameter_count_is_the_papers():
     assert sum(p.numel() for p in GCNPolicy().parameters()) == 74_337
+
+
+@pytest.mark.parametrize("n", [5, 11, 40])
+def test_the_dense_gcn_layers_are_pygs_gcnconv(n):
+    """The layers propagate with one dense normalised adjacency: the same function as PyG's GCNConv on the
+    disjoint union of the batch's graphs, for random graphs, a directed one, and one with a self-loop."""
+    gen = torch.Generator().manual_seed(n)
+    torch.manual_seed(n)
+    gcn = GCNPolicy().double()
+    x = torch.randn(7, n, 3, generator=gen, dtype=torch.float64)
+    directed = torch.stack([torch.arange(n), (torch.arange(n) + 1) % n])
+    looped = torch.cat([_random_graph(n, gen), torch.tensor([[0], [0]])], dim=1)
+    for ei in (_random_graph(n, gen), directed, looped):
+        b = x.shape[0]
+        h = torch.tanh(gcn.encode(gcn.normaliser(x))).reshape(b * n, -1)
+        union = batched_edge_index(ei, b, n)
+        h = torch.tanh(gcn.conv2(torch.tanh(gcn.conv1(h, union)), union))
+        reference = gcn.head(torch.tanh(gcn.decode(h)).reshape(b, n, -1).mean(1))[:, 0]
+        torch.testing.assert_close(gcn(x, ei), reference, rtol=1e-12, atol=1e-12)
 
 
 @pytest.mark.parametrize("n", [5, 11, 40])

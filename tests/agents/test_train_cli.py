@@ -108,6 +108,13 @@ def test_invariance_cli_writes_table_and_figure(tmp_path):
     assert rows[0]["passed"] is True and rows[0]["transform"] == "permute"
     assert (tmp_path / "inv" / "invariance.png").stat().st_size > 5000
     assert "max_action_difference" in (tmp_path / "inv" / "invariance.md").read_text()
+    # a policy trained on another grid than the scenarios' default takes that grid to the target scenario
+    # (only cells/D was passed on, so a fast-grid policy met 10 cells/D with two refinement levels: refused)
+    for transform in ("layout=wake9", "reflect"):
+        moved = _cli("invariance", "--checkpoint", str(tmp_path / "run" / "checkpoint.pt"), "--transform", transform,
+                     "--t-end", "0.5", "--out", str(tmp_path / transform.replace("=", "_")), timeout=600)
+        assert moved.returncode == 0, moved.stderr[-2000:]
+        assert json.loads(moved.stdout.strip().splitlines()[-1])[0]["transform"].startswith(transform.split("=")[0])
     bad = _cli("invariance", "--checkpoint", str(tmp_path / "run" / "checkpoint.pt"), "--transform", "shear",
                "--out", str(tmp_path / "inv2"), timeout=600)
     assert bad.returncode == 2 and "allowed: permute, reflect, rotate, layout=SCENARIO" in bad.stderr

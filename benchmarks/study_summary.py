@@ -1,0 +1,212 @@
+"""Summary of a training study: learning curves with the seed spread, plateau check, evaluation tables.
+
+A study directory holds one run per policy and seed, ``<policy>_s<seed>/`` (``progress.csv``, and
+``eval/evaluation.json`` with ``eval/series.npz`` once evaluated). This writes into the study directory
+``summary.json``, ``summary.md`` and ``learning_curves.png`` (return and mean C_D per iteration: the
+mean over seeds, shaded from the lowest to the highest seed), and prints the JSON.
+
+Plateau criterion: a run has plateaued when its return, smoothed over a window of 10% of its iterations,
+gained less than 2% of the run's total gain over the last 20% of the iterations (and the run has at least
+50 iterations). The actuation's spectrum is the Welch estimate of Q(t) over t* in [50, 100]; its peak is
+quoted as a Strouhal number f D / U_b beside the uncontrolled lift's.
+
+    python benchmarks/study_summary.py docs/experiments/study
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import re
+import sys
+from pathlib import Path
+
+import numpy as np
+from scipy.signal import welch
+
+#: Published results on the same benchmark, as their papers state them (drag reduction, r_D).
+PUBLISHED = [
+    ("seed paper, GCN and MLP alike (FLEXI, Ma 0.2, 11 probes)",
+     "5.0% over t* 10–20, 4.3% over 50–100", "+27.3% / +9.1%"),
+    ("Rabault et al. 2019, MLP, 11 probes (FEniCS)", "6.6% (C_D 3.20 → 2.99)", "−22%"),
+    ("Rabault et al. 2019, MLP, 151 probes (FEniCS)", "about 8%", "–"),
+]
+RUN_NAME = re.compile(r"^(?P<policy>[a-z]+)_s(?P<seed>\d+)$")
+MIN_ITERATIONS = 50
+
+
+def plateau(returns, share: float = 0.02) -> dict:
+    """The plateau check of the module docstring on one run's returns per iteration."""
+    r = np.asarray(returns, dtype=float)
+    n = len(r)
+    if n < 2:
+        return {"iterations": n, "plateaued": False, "late_gain_share": None}
+    w = max(1, n // 10)
+    smooth = np.convolve(r, np.ones(w) / w, mode="valid")  # smooth[i]: mean of r[i : i + w]
+    total = smooth[-1] - smooth[0]
+    start = max(0, len(smooth) - 1 - int(round(0.2 * n)))
+    late = smooth[-1] - smooth[start]
+    ratio = None if total == 0 else float(late / abs(total))
+    return {"iterations": n, "late_gain_share": ratio,
+            "plateaued": bool(n >= MIN_ITERATIONS and ratio is not None and ratio < share)}
+
+
+def read_progress(path: Path) -> list[dict]:
+    with open(path, newline="") as fh:
+        return [{k: float(v) for k, v in row.items() if v not in ("", None)} for row in csv.DictReader(fh)]
+
+
+def actuation_peak(run: Path, window=(50.0, 100.0)):
+    """Peak frequencies (f D / U_b) of Q of the controlled flow and of C_L of the uncontrolled one."""
+    path = run / "eval" / "series.npz"
+    if not path.exists():
+        return None
+    s = np.load(path)
+    t = s["t"]
+    m = (t >= window[0]) & (t <= window[1])
+    if m.sum() < 64:
+        return None
+    fs = 1.0 / float(t[1] - t[0])
+    out = {}
+    for name, series in (("q", s["q"][0, m]), ("cl_uncontrolled", s["cl"][1, m])):
+        f, pxx = welch(series - series.mean(), fs=fs, nperseg=min(m.sum(), 4096))
+        out[f"{name}_peak_st"] = float(f[1:][np.argmax(pxx[1:])])
+    return out
+
+
+def collect(study: Path) -> list[dict]:
+    runs = []
+    for run in sorted(p for p in study.iterdir() if p.is_dir() and RUN_NAME.match(p.name)):
+        if not (run / "progress.csv").exists():
+            continue
+        history = read_progress(run / "progress.csv")
+        entry = {"run": run.name, **RUN_NAME.match(run.name).groupdict(), "history": history,
+                 "plateau": plateau([h["charts/episodic_return"] for h in history])}
+        evaluation = run / "eval" / "evaluation.json"
+        if evaluation.exists():
+            entry["evaluation"] = json.loads(evaluation.read_text())["windows"]
+            entry["actuation"] = actuation_peak(run)
+        runs.append(entry)
+    return runs
+
+
+def _spread(values):
+    v = [x for x in values if x is not None and np.isfinite(x)]
+    if not v:
+        return None
+    return {"mean": float(np.mean(v)), "min": float(np.min(v)), "max": float(np.max(v)), "n": len(v)}
+
+
+def summarise(runs: list[dict]) -> dict:
+    by_policy = {}
+    for r in runs:
+        by_policy.setdefault(r["policy"], []).append(r)
+    out = {}
+    for policy, group in by_policy.items():
+        row = {"seeds": [int(r["seed"]) for r in group],
+               "iterations": [r["plateau"]["iterations"] for r in group],
+               "plateaued": [r["plateau"]["plateaued"] for r in group],
+               "final_return": _spread([np.mean([h["charts/episodic_return"] for h in r["history"][-10:]])
+                                        for r in group])}
+        for window in ("t10-20", "t50-100"):
+            evals = [r["evaluation"][window] for r in group if window in r.get("evaluation", {})]
+            if evals:
+                row[window] = {
+                    "drag_reduction_percent": _spread([e["drag_reduction_percent"] for e in evals]),
+                    "r_D": _spread([e["r_D"] for e in evals]), "r_F": _spread([e["r_F"] for e in evals]),
+                    "amp_cl": _spread([e["controlled"]["amp_cl"] for e in evals]),
+                    "amp_cl_uncontrolled": _spread([e["uncontrolled"]["amp_cl"] for e in evals]),
+                    "mean_q": _spread([e["controlled"]["mean_q"] for e in evals]),
+                    "amp_q": _spread([e["controlled"]["amp_q"] for e in evals])}
+        peaks = [r["actuation"] for r in group if r.get("actuation")]
+        if peaks:
+            row["actuation_peak_st"] = _spread([p["q_peak_st"] for p in peaks])
+            row["shedding_st"] = _spread([p["cl_uncontrolled_peak_st"] for p in peaks])
+        out[policy] = row
+    return out
+
+
+def _fmt(s, scale=1.0, digits=2):
+    if s is None:
+        return "–"
+    if s["n"] == 1:
+        return f"{s['mean'] * scale:.{digits}f}"
+    return f"{s['mean'] * scale:.{digits}f} [{s['min'] * scale:.{digits}f}, {s['max'] * scale:.{digits}f}]"
+
+
+def markdown(summary: dict, runs: list[dict]) -> str:
+    lines = ["# Training study", "", "Mean over seeds, [lowest, highest] seed in brackets.", "",
+             "| run | iterations | final return (last 10) | late gain / total gain | plateaued |",
+             "|---|---|---|---|---|"]
+    for r in runs:
+        p = r["plateau"]
+        share = "–" if p["late_gain_share"] is None else f"{p['late_gain_share']:.1%}"
+        final = np.mean([h["charts/episodic_return"] for h in r["history"][-10:]])
+        done = "yes" if p["plateaued"] else "no"
+        lines.append(f"| {r['run']} | {p['iterations']} | {final:.2f} | {share} | {done} |")
+    lines += ["", "| policy | window | drag reduction % | r_D | r_F | C_L amplitude (uncontrolled) | ⟨Q/Q_ref⟩ "
+              "| Q amplitude |", "|---|---|---|---|---|---|---|---|"]
+    for policy, row in summary.items():
+        for window in ("t10-20", "t50-100"):
+            if window in row:
+                w = row[window]
+                lines.append(f"| {policy.upper()} ({len(row['seeds'])} seeds) | {window[1:].replace('-', '–')} | "
+                             f"{_fmt(w['drag_reduction_percent'])} | {_fmt(w['r_D'], 100, 1)}% | "
+                             f"{_fmt(w['r_F'], 100, 1)}% | {_fmt(w['amp_cl'], 1, 3)} "
+                             f"({_fmt(w['amp_cl_uncontrolled'], 1, 3)}) | {_fmt(w['mean_q'], 1, 4)} | "
+                             f"{_fmt(w['amp_q'], 1, 4)} |")
+    lines += ["", "Published, on the same benchmark:", "", "| source | drag reduction | r_D |", "|---|---|---|"]
+    lines += [f"| {source} | {drag} | {r_d} |" for source, drag, r_d in PUBLISHED]
+    peaks = [(k, v) for k, v in summary.items() if "actuation_peak_st" in v]
+    if peaks:
+        lines += ["", "Actuation spectrum (t* ∈ [50, 100]): peak of Q(t) against the uncontrolled shedding, "
+                  "f D / U_b:", ""]
+        lines += [f"- {k.upper()}: Q {_fmt(v['actuation_peak_st'], 1, 3)}, shedding {_fmt(v['shedding_st'], 1, 3)}"
+                  for k, v in peaks]
+    return "\n".join(lines) + "\n"
+
+
+def learning_curves(runs: list[dict], path: Path) -> None:
+    from afc_graph.plots import pyplot
+
+    plt = pyplot()
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.4))
+    by_policy = {}
+    for r in runs:
+        by_policy.setdefault(r["policy"], []).append(r)
+    for policy, group in by_policy.items():
+        n = min(len(r["history"]) for r in group)
+        it = np.arange(1, n + 1)
+        for ax, key in zip(axes, ("charts/episodic_return", "charts/mean_drag")):
+            data = np.array([[h[key] for h in r["history"][:n]] for r in group])
+            line, = ax.plot(it, data.mean(0), label=f"{policy.upper()} ({len(group)} seeds)")
+            if len(group) > 1:
+                ax.fill_between(it, data.min(0), data.max(0), color=line.get_color(), alpha=0.25, lw=0)
+    axes[0].set_ylabel("episodic return")
+    axes[1].set_ylabel("mean $C_D$ over the episode")
+    for ax in axes:
+        ax.set_xlabel("iteration")
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main(argv=None) -> dict:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("study", type=Path)
+    args = p.parse_args(argv)
+    runs = collect(args.study)
+    if not runs:
+        sys.exit(f"{args.study}: no runs named <policy>_s<seed> with a progress.csv")
+    summary = summarise(runs)
+    (args.study / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False))
+    (args.study / "summary.md").write_text(markdown(summary, runs))
+    learning_curves(runs, args.study / "learning_curves.png")
+    print(json.dumps(summary))
+    return summary
+
+
+if __name__ == "__main__":
+    main()

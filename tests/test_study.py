@@ -1,0 +1,44 @@
+"""The study script's smoke mode end to end, and its plateau criterion."""
+
+import importlib.util
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _summary_module():
+    spec = importlib.util.spec_from_file_location("study_summary", ROOT / "benchmarks" / "study_summary.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_plateau_criterion():
+    plateau = _summary_module().plateau
+    rng = np.random.default_rng(0)
+    rising = np.linspace(-10, 20, 200) + rng.normal(0, 0.5, 200)
+    saturating = 20 - 30 * np.exp(-np.arange(200) / 20) + rng.normal(0, 0.5, 200)
+    assert not plateau(rising)["plateaued"]  # still gaining: about 20% of its gain in the last 20%
+    assert plateau(saturating)["plateaued"] and abs(plateau(saturating)["late_gain_share"]) < 0.02
+    assert not plateau(saturating[:40])["plateaued"]  # too short to call
+    assert plateau([1.0])["late_gain_share"] is None
+
+
+def test_the_study_script_runs_every_step_in_smoke_mode(tmp_path):
+    env = {**os.environ, "AFC": f"{sys.executable} -m agents.cli", "PYTHON": sys.executable, "STUDY": str(tmp_path)}
+    done = subprocess.run(["bash", str(ROOT / "benchmarks" / "paper_study.sh"), "--smoke"], cwd=ROOT, env=env,
+                          capture_output=True, text=True, timeout=900)
+    assert done.returncode == 0, done.stderr[-3000:]
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert {k: v["seeds"] for k, v in summary.items()} == {"gcn": [0, 1, 2], "mlp": [0, 1], "egcn": [0]}
+    assert all(v["iterations"] == [1] * len(v["seeds"]) for v in summary.values())
+    for name in ("permute", "reflect", "rotate", "layout_wake9", "layout_ring", "layout_random11"):
+        assert (tmp_path / name / "invariance.json").exists(), name
+    assert (tmp_path / "learning_curves.png").stat().st_size > 5000
+    assert "| gcn_s2 | 1 |" in (tmp_path / "summary.md").read_text()

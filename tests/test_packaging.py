@@ -1,6 +1,7 @@
 """The wheel carries every package, the scenario files, the kernel source and the accuracy table."""
 
 import os
+import shlex
 import subprocess
 import sys
 import zipfile
@@ -53,6 +54,19 @@ def test_a_built_wheel_installed_elsewhere_loads_every_shipped_scenario(tmp_path
 
     where, names_loaded = json.loads(out.stdout.strip().splitlines()[-1])
     assert where.startswith(str(target)) and names_loaded == [n[:-5] for n in shipped]
+
+    # the README's main job, as its first command states it, from the installed wheel (kernel built from the
+    # wheel's C source, bank generated, training, evaluation and report)
+    readme = (ROOT / "README.md").read_text()
+    line = next(ln for ln in readme.splitlines() if ".venv/bin/afc-graph train" in ln)
+    args = shlex.split(line.split(".venv/bin/afc-graph ", 1)[1])
+    args[args.index("--out") + 1] = str(tmp_path / "demo")
+    job = subprocess.run([sys.executable, "-m", "agents.cli", *args], cwd=tmp_path, env=env, capture_output=True,
+                         text=True, timeout=900)
+    assert job.returncode == 0, job.stderr[-3000:]
+    assert json.loads(job.stdout.strip().splitlines()[-1])["evaluation"]["t10-20"]["r_D"] is not None
+    written = {p.name for p in (tmp_path / "demo").iterdir()}
+    assert {"evaluation.md", "flowfield.png", "wake.gif", "checkpoint.pt"} <= written
 
 
 @pytest.mark.slow

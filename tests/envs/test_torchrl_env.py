@@ -7,7 +7,7 @@ from ..conftest import FAST, TEST_BANK, integration
 torchrl = integration("torchrl")
 
 from tensordict import TensorDict  # noqa: E402
-from torchrl.envs import SerialEnv  # noqa: E402
+from torchrl.envs import ParallelEnv, SerialEnv  # noqa: E402
 from torchrl.envs.libs.pettingzoo import PettingZooWrapper  # noqa: E402
 from torchrl.envs.utils import check_env_specs  # noqa: E402
 
@@ -46,6 +46,22 @@ def test_serial_env_of_batched_envs():
     check_env_specs(env)
     assert env.rollout(3).batch_size == (2, 2, 3)
     env.close()
+
+
+def _two_flows():
+    return CylinderTorchRLEnv("cylinder11", num_envs=2, **SHORT)
+
+
+def test_parallel_env_of_batched_envs_in_worker_processes():
+    env = ParallelEnv(2, _two_flows)
+    try:
+        check_env_specs(env)
+        out = env.rollout(3)
+        assert out.batch_size == (2, 2, 3)
+        reward = out.get(("next", GROUP, "reward"))
+        assert torch.isfinite(reward).all() and reward.abs().max() < 5  # per-step relative drag
+    finally:
+        env.close()
 
 
 def test_torchrl_pettingzoo_wrapper_on_the_pettingzoo_env():

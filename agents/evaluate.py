@@ -167,5 +167,5 @@ def evaluate(checkpoint, out_dir, t_end: float = 100.0, phase: int = 0, device="
     figures.flow_field(env, res, out / "flowfield.png")
     if animation:
         figures.wake_animation(env, res, out / "wake.gif", f"{cfg.policy.upper()} policy")
-    figures.training_curves([(cfg.policy.upper(), ckpt["history"])], out / "training.png")
+    figures.training_curves([(cfg.policy.upper(), [ckpt["history"]])], out / "training.png")
     return summary

@@ -132,14 +132,20 @@ def wake_animation(env, res, path, label, fps: int = 8):
     images[0].save(path, save_all=True, append_images=images[1:], duration=round(1000 / fps), loop=0)
 
 
-def training_curves(runs, path):
-    """``runs``: list of (label, history rows)."""
+def training_curves(groups, path):
+    """Return and mean C_D per iteration. ``groups``: list of (label, list of history rows per seed); with
+    several seeds the line is their mean, shaded from the lowest to the highest seed (over the iterations
+    every seed has reached)."""
     plt = _plt()
-    fig, axes = plt.subplots(1, 2, figsize=(9, 3.2))
-    for label, hist in runs:
-        it = [r["iteration"] for r in hist]
-        axes[0].plot(it, [r["charts/episodic_return"] for r in hist], label=label)
-        axes[1].plot(it, [r["charts/mean_drag"] for r in hist], label=label)
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.4))
+    for label, histories in groups:
+        n = min(len(h) for h in histories)
+        it = np.arange(1, n + 1)
+        for ax, key in zip(axes, ("charts/episodic_return", "charts/mean_drag")):
+            data = np.array([[row[key] for row in h[:n]] for h in histories])
+            line, = ax.plot(it, data.mean(0), label=label)
+            if len(histories) > 1:
+                ax.fill_between(it, data.min(0), data.max(0), color=line.get_color(), alpha=0.25, lw=0)
     axes[0].set_ylabel("episodic return")
     axes[1].set_ylabel("mean $C_D$ over the episode")
     for ax in axes:

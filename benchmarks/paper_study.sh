@@ -9,8 +9,9 @@
 #
 # Every training run resumes from the checkpoint in its directory (--resume), so the study spans working
 # sessions: rerun the script to continue. ITERATIONS (default 300) is each run's budget, WORKERS the Ray
-# rollout workers per run (docs/scaling.md; default 0: the native kernel on this machine's cores), STUDY
-# the output directory. Commit the run directories (checkpoints are small) when you stop.
+# rollout workers per run (docs/scaling.md; default 0: the native kernel on this machine's cores),
+# RAY_ADDRESS a running Ray cluster to put them on, STUDY the output directory. Commit the run
+# directories (checkpoints are small) when you stop.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 AFC=${AFC:-.venv/bin/afc-graph}
@@ -24,6 +25,7 @@ if [[ "${1:-}" == "--smoke" ]]; then
 else
   STUDY=${STUDY:-docs/experiments/study}
   TRAIN=(--envs 32 --iterations "${ITERATIONS:-300}" --workers "${WORKERS:-0}")
+  if [[ -n "${RAY_ADDRESS:-}" ]]; then TRAIN+=(--ray-address "$RAY_ADDRESS"); fi
   EVAL=(--t-end 100)
   INVARIANCE=(--t-end 20 --seeds 2)
 fi

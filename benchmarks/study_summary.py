@@ -168,29 +168,12 @@ def markdown(summary: dict, runs: list[dict]) -> str:
 
 
 def learning_curves(runs: list[dict], path: Path) -> None:
-    from afc_graph.plots import pyplot
+    from agents.figures import training_curves
 
-    plt = pyplot()
-    fig, axes = plt.subplots(1, 2, figsize=(10, 3.4))
     by_policy = {}
     for r in runs:
-        by_policy.setdefault(r["policy"], []).append(r)
-    for policy, group in by_policy.items():
-        n = min(len(r["history"]) for r in group)
-        it = np.arange(1, n + 1)
-        for ax, key in zip(axes, ("charts/episodic_return", "charts/mean_drag")):
-            data = np.array([[h[key] for h in r["history"][:n]] for r in group])
-            line, = ax.plot(it, data.mean(0), label=f"{policy.upper()} ({len(group)} seeds)")
-            if len(group) > 1:
-                ax.fill_between(it, data.min(0), data.max(0), color=line.get_color(), alpha=0.25, lw=0)
-    axes[0].set_ylabel("episodic return")
-    axes[1].set_ylabel("mean $C_D$ over the episode")
-    for ax in axes:
-        ax.set_xlabel("iteration")
-        ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+        by_policy.setdefault(r["policy"], []).append(r["history"])
+    training_curves([(f"{p.upper()} ({len(h)} seeds)", h) for p, h in by_policy.items()], path)
 
 
 def main(argv=None) -> dict:

@@ -22,12 +22,16 @@ if [[ "${1:-}" == "--smoke" ]]; then
   TRAIN=(--fast-grid --envs 2 --t-end 1 --iterations 1)
   EVAL=(--t-end 2 --no-animation)
   INVARIANCE=(--t-end 1 --seeds 1)
+  KL_TRAIN=(--envs 2 --t-end 1 --iterations 1)
+  KL_EVAL=(--t-end 2 --no-animation)
 else
   STUDY=${STUDY:-docs/experiments/study}
   TRAIN=(--envs 32 --iterations "${ITERATIONS:-300}" --workers "${WORKERS:-0}")
   if [[ -n "${RAY_ADDRESS:-}" ]]; then TRAIN+=(--ray-address "$RAY_ADDRESS"); fi
   EVAL=(--t-end 100)
   INVARIANCE=(--t-end 20 --seeds 2)
+  KL_TRAIN=(--envs 16 --iterations 30)
+  KL_EVAL=(--t-end 40 --no-animation)
 fi
 mkdir -p "$STUDY"
 echo "study in $STUDY" >&2
@@ -57,5 +61,15 @@ for target in wake9 ring random11; do
       "${INVARIANCE[@]}" --out "$STUDY/layout_$target" --quiet > /dev/null
 done
 
-# 3. the summary: summary.md, summary.json, learning_curves.png
+# 3. why the policies learn slowly: the actor's epochs stop at the KL target. The paper's target against a
+#    looser one, GCN seed 0 on the fast grid (25 times cheaper; the learning dynamics are what is compared)
+for kl in 0.025 0.1; do
+  out="$STUDY/kl_target/kl$kl"
+  mkdir -p "$STUDY/kl_target"
+  $AFC train --fast-grid --policy gcn --seed 0 --target-kl "$kl" "${KL_TRAIN[@]}" --out "$out" --resume --quiet \
+      > "$out.log"
+  $AFC evaluate --checkpoint "$out/checkpoint.pt" "${KL_EVAL[@]}" --out "$out/eval" --quiet > /dev/null
+done
+
+# 4. the summary: summary.md, summary.json, learning_curves.png
 $PYTHON benchmarks/study_summary.py "$STUDY"

@@ -41,4 +41,8 @@ def test_the_study_script_runs_every_step_in_smoke_mode(tmp_path):
     for name in ("permute", "reflect", "rotate", "layout_wake9", "layout_ring", "layout_random11"):
         assert (tmp_path / name / "invariance.json").exists(), name
     assert (tmp_path / "learning_curves.png").stat().st_size > 5000
+    for kl in ("0.025", "0.1"):
+        run = tmp_path / "kl_target" / f"kl{kl}"
+        assert json.loads((run / "config.json").read_text())["ppo"]["target_kl"] == float(kl)
+        assert (run / "eval" / "evaluation.json").exists()
     assert "| gcn_s2 | 1 |" in (tmp_path / "summary.md").read_text()

@@ -21,6 +21,9 @@ import torch
 
 #: Attempts per worker share and iteration before the iteration fails.
 MAX_ATTEMPTS = 3
+#: Seconds a new or replacement worker may take to start (import, build its env) before its work is timed:
+#: the worker timeout counts the rollout only, so a slow start on a loaded node is not taken for a hang.
+STARTUP_TIMEOUT = 300.0
 
 
 def _ray():
@@ -87,6 +90,15 @@ class WorkerPool:
         self._actor_class = ray.remote(num_cpus=1, max_restarts=0)(RolloutWorker)
         self.workers = [self._start(i) for i in range(k)]
         self.restarts = 0
+        self._wait_started(list(range(k)))
+
+    def _wait_started(self, indices) -> None:
+        ray = _ray()
+        limit = max(STARTUP_TIMEOUT, self.cfg.worker_timeout)
+        try:
+            ray.get([self.workers[i].ping.remote() for i in indices], timeout=limit)
+        except ray.exceptions.GetTimeoutError:
+            raise RuntimeError(f"rollout workers {indices}: not started within {limit:g} s") from None
 
     def _start(self, i: int):
         scenario, policy, device, compile, bank, threads = self._spec
@@ -101,6 +113,7 @@ class WorkerPool:
             pass
         self.workers[i] = self._start(i)
         self.restarts += 1
+        self._wait_started([i])
 
     def collect(self, actor, critic, phases: torch.Tensor, noise: torch.Tensor) -> dict:
         """Every worker's share of one iteration, joined along the flow axis (see :func:`agents.ppo.collect`)."""

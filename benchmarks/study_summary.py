@@ -151,7 +151,8 @@ def markdown(summary: dict, runs: list[dict]) -> str:
         for window in ("t10-20", "t50-100"):
             if window in row:
                 w = row[window]
-                lines.append(f"| {policy.upper()} ({len(row['seeds'])} seeds) | {window[1:].replace('-', '–')} | "
+                seeds = f"{len(row['seeds'])} seed" + ("s" if len(row["seeds"]) > 1 else "")
+                lines.append(f"| {policy.upper()} ({seeds}) | {window[1:].replace('-', '–')} | "
                              f"{_fmt(w['drag_reduction_percent'])} | {_fmt(w['r_D'], 100, 1)}% | "
                              f"{_fmt(w['r_F'], 100, 1)}% | {_fmt(w['amp_cl'], 1, 3)} "
                              f"({_fmt(w['amp_cl_uncontrolled'], 1, 3)}) | {_fmt(w['mean_q'], 1, 4)} | "
@@ -173,7 +174,8 @@ def learning_curves(runs: list[dict], path: Path) -> None:
     by_policy = {}
     for r in runs:
         by_policy.setdefault(r["policy"], []).append(r["history"])
-    training_curves([(f"{p.upper()} ({len(h)} seeds)", h) for p, h in by_policy.items()], path)
+    training_curves([(f"{p.upper()} ({len(h)} seed{'s' if len(h) > 1 else ''})", h) for p, h in by_policy.items()],
+                    path)
 
 
 def main(argv=None) -> dict:

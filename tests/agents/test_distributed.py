@@ -82,7 +82,9 @@ def test_a_killed_worker_is_replaced_and_its_share_rerun(tmp_path, local_cluster
 
 
 def test_a_hung_worker_times_out_and_is_replaced(tmp_path, local_cluster, trainers):
-    cfg = PPOConfig(iterations=1, workers=2, worker_timeout=5.0, **RUN)
+    # the timeout leaves a replacement worker time to start and run its share on a loaded machine (5 s did
+    # not, with two trainings beside the suite), and is far below the two minutes the hung worker is busy
+    cfg = PPOConfig(iterations=1, workers=2, worker_timeout=20.0, **RUN)
     trainer = trainers(cfg, tmp_path, progress=False)
     pool = trainer.workers
     phases, noise = _one_rollout(trainer)
@@ -90,7 +92,7 @@ def test_a_hung_worker_times_out_and_is_replaced(tmp_path, local_cluster, traine
     pool.workers[0].ping.remote(120.0)  # worker 0 is busy for two minutes: its next call waits behind this one
     start = time.monotonic()
     got = pool.collect(trainer.actor, trainer.critic, phases, noise)
-    assert time.monotonic() - start < 60 and pool.restarts == 1
+    assert time.monotonic() - start < 100 and pool.restarts == 1
     for k, v in expected.items():
         assert k == "seconds" or torch.equal(got[k], v), k
 

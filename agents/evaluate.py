@@ -26,12 +26,6 @@ WINDOWS = ((10.0, 20.0), (50.0, 100.0))
 FRAME_DT, FRAME_SPAN = 0.25, 10.0
 
 
-def vorticity(u: np.ndarray, cells_per_diameter: int) -> np.ndarray:
-    """Vorticity ω = ∂u_y/∂x − ∂u_x/∂y in U_b / D of velocity fields ``u`` ``(..., 2, nx, ny)`` in U_b."""
-    h = 1.0 / cells_per_diameter
-    return np.gradient(u[..., 1, :, :], h, axis=-2) - np.gradient(u[..., 0, :, :], h, axis=-1)
-
-
 def rollout(env, policy, t_end: float, phase: int = 0, field_window=(50.0, 100.0), frames: bool = False):
     """Greedy closed loop in flow 0 and the uncontrolled flow in flow 1 of a 2-flow env, from bank ``phase``.
 
@@ -65,9 +59,9 @@ def rollout(env, policy, t_end: float, phase: int = 0, field_window=(50.0, 100.0
         t_now = float(info["time"][0])
         averaged = field_window[0] <= t_now <= field_window[1] + 1e-9 or (k == steps - 1 and mean_u is None)
         framed = frames and k >= first_frame and (steps - 1 - k) % frame_every == 0
-        if averaged or framed:
+        if averaged or framed or k == steps - 1:
             _, ux, uy = env.flow.macroscopic(env.state)
-            both = torch.stack([ux, uy], dim=1)  # (2 flows, 2, nx, ny)
+            both = torch.stack([ux, uy], dim=1)  # (2 flows, 2, nx, ny); after the loop: the end state
         if averaged:
             mean_u = both[0] if mean_u is None else mean_u + both[0]
             count += 1
@@ -76,8 +70,7 @@ def rollout(env, policy, t_end: float, phase: int = 0, field_window=(50.0, 100.0
             snapshot_t.append(t_now)
     cd, cl, q = (torch.cat(series[k], dim=1).double().numpy() for k in ("cd", "cl", "q"))
     t = np.arange(1, cd.shape[1] + 1) * env.flow.config.dt
-    _, ux, uy = env.flow.macroscopic(env.state)
-    out = {"t": t, "cd": cd, "cl": cl, "q": q, "u_now": torch.stack([ux[0], uy[0]]).cpu().numpy(),
+    out = {"t": t, "cd": cd, "cl": cl, "q": q, "u_now": both[0].cpu().numpy(),
            "u_mean": (mean_u / count).cpu().numpy(), "u_window": field_window}
     if frames:
         out["frames"], out["frame_t"] = np.stack(snapshots), np.array(snapshot_t)

@@ -27,6 +27,12 @@ def time_series(res, symmetric_cd, training_t_end, path, label):
     plt.close(fig)
 
 
+def vorticity(u: np.ndarray, cells_per_diameter: int) -> np.ndarray:
+    """Vorticity ω = ∂u_y/∂x − ∂u_x/∂y in U_b / D of velocity fields ``u`` ``(..., 2, nx, ny)`` in U_b."""
+    h = 1.0 / cells_per_diameter
+    return np.gradient(u[..., 1, :, :], h, axis=-2) - np.gradient(u[..., 0, :, :], h, axis=-1)
+
+
 def _field_frame(env, shape):
     """Extent, grid and cylinder of a field of ``shape`` ``(nx, ny)`` at the finest resolution, in D."""
     geo = env.flow.geometry
@@ -50,8 +56,6 @@ def _decorate(ax, plt, size, centre, title):
 
 def flow_field(env, res, path):
     """|u| (with the u_x = 0 contour) and vorticity, instantaneous and time-averaged, of the controlled flow."""
-    from .evaluate import vorticity
-
     plt = _plt()
     size, (x, y), centre, n = _field_frame(env, np.asarray(res["u_now"]).shape[1:])
     extent = (0, size[0], 0, size[1])
@@ -81,8 +85,6 @@ def wake_animation(env, res, path, label, fps: int = 8):
     fields, the cylinders, the cursors and the time (Agg blitting), and Pillow writes the GIF.
     """
     from PIL import Image
-
-    from .evaluate import vorticity
 
     plt = _plt()
     frames, frame_t = res["frames"], res["frame_t"]

@@ -6,7 +6,8 @@ from PIL import Image
 
 import afc_graph
 from agents import figures
-from agents.evaluate import FRAME_DT, rollout, vorticity
+from agents.evaluate import FRAME_DT, rollout
+from agents.figures import vorticity
 
 from ..conftest import FAST, TEST_BANK
 

@@ -20,8 +20,9 @@ def _cmd_train(args) -> int:
 
     cfg = PPOConfig(scenario=args.scenario, policy=args.policy, iterations=args.iterations, num_envs=args.envs,
                     seed=args.seed, t_end=args.t_end, cells_per_diameter=args.resolution, device=args.device,
-                    compile=args.compile, actor_lr=args.actor_lr, target_kl=args.target_kl, workers=args.workers,
-                    ray_address=args.ray_address, worker_timeout=args.worker_timeout,
+                    compile=args.compile, actor_lr=args.actor_lr, target_kl=args.target_kl,
+                    critic_head=args.critic_head, workers=args.workers, ray_address=args.ray_address,
+                    worker_timeout=args.worker_timeout,
                     overrides={"flow": dict(FAST_GRID)} if args.fast_grid else {})
     trainer = Trainer(cfg, args.out, resume=args.resume, progress=not args.quiet, cache_dir=args.cache_dir,
                       overwrite=args.overwrite)
@@ -134,6 +135,9 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--actor-lr", type=float, default=2e-4, help="initial actor learning rate (default 2e-4)")
     t.add_argument("--target-kl", type=float, default=0.025,
                    help="stop the actor's epochs when a minibatch's approximate KL exceeds this (default 0.025)")
+    t.add_argument("--critic-head", choices=["linear", "tanh"], default="linear",
+                   help="critic output: linear (default) or tanh, the published critic's tanh times a learnable scale "
+                   "(it saturates once the returns leave its range; docs/training.md)")
     t.add_argument("--out", required=True, help="run directory")
     t.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.pt (a fresh start if OUT "
                    "holds no run yet)")

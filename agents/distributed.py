@@ -37,7 +37,8 @@ def _ray():
 class RolloutWorker:
     """One Ray actor: a :class:`~afc_graph.envs.CylinderEnv` of ``num_envs`` flows and copies of the networks."""
 
-    def __init__(self, scenario: dict, num_envs: int, policy: str, device: str, compile, bank, threads: int):
+    def __init__(self, scenario: dict, num_envs: int, policy: str, critic_head: str, device: str, compile, bank,
+                 threads: int):
         torch.set_num_threads(threads)
         import afc_graph
         from afc_graph.scenario import scenario_from_dict
@@ -48,7 +49,7 @@ class RolloutWorker:
         self.env = afc_graph.make_env(sc, num_envs=num_envs, device=device, compile=compile, start_bank=bank)
         n, f = self.env.num_nodes, self.env.num_features
         self.actor = make_policy(policy, n, f, sc.observation.features).to(self.env.device)
-        self.critic = Critic(n, f, features=sc.observation.features).to(self.env.device)
+        self.critic = Critic(n, f, features=sc.observation.features, head=critic_head).to(self.env.device)
 
     def pid(self) -> int:
         """The worker's process id (health checks, tests)."""
@@ -86,7 +87,7 @@ class WorkerPool:
         self.bounds = [round(i * b / k) for i in range(k + 1)]
         threads = max(1, (os.cpu_count() or 1) // k)
         # the learner's bank, once through the object store: every worker starts from the same states
-        self._spec = (scenario.to_dict(), cfg.policy, cfg.device, cfg.compile, ray.put(bank), threads)
+        self._spec = (scenario.to_dict(), cfg.policy, cfg.critic_head, cfg.device, cfg.compile, ray.put(bank), threads)
         self._actor_class = ray.remote(num_cpus=1, max_restarts=0)(RolloutWorker)
         self.workers = [self._start(i) for i in range(k)]
         self.restarts = 0
@@ -101,9 +102,9 @@ class WorkerPool:
             raise RuntimeError(f"rollout workers {indices}: not started within {limit:g} s") from None
 
     def _start(self, i: int):
-        scenario, policy, device, compile, bank, threads = self._spec
-        return self._actor_class.remote(scenario, self.bounds[i + 1] - self.bounds[i], policy, device, compile,
-                                        bank, threads)
+        scenario, policy, critic_head, device, compile, bank, threads = self._spec
+        return self._actor_class.remote(scenario, self.bounds[i + 1] - self.bounds[i], policy, critic_head, device,
+                                        compile, bank, threads)
 
     def _restart(self, i: int) -> None:
         ray = _ray()

@@ -167,23 +167,41 @@ class MLPPolicy(nn.Module):
         return self.net(self.normaliser(x)[..., self.normaliser.pressure])[:, 0]
 
 
+#: Output heads of the critic: ``"linear"`` (the default) or ``"tanh"``, the published critic's tanh output
+#: times one learnable scale.
+CRITIC_HEADS = ("linear", "tanh")
+
+
 class Critic(nn.Module):
-    """MLP on the concatenated observations, 2 x 256, tanh output times one learnable scale.
+    """MLP on the concatenated observations, 2 x 256 (tanh), and one output.
+
+    ``head="linear"`` ends in a plain dense layer. ``head="tanh"`` is the published critic: the output goes
+    through a tanh and is multiplied by one learnable scale (initially ``scale``), so it can only reach
+    values inside ±scale. The returns of a learning policy leave that range (they reach 15-30 on the
+    cylinder within tens of iterations); the tanh then saturates, its gradient vanishes, and the critic
+    predicts the constant ``scale`` from then on (docs/training.md, "The critic"). Hence the linear default.
 
     Shapes:
         x ``(B, N, F)`` -> value ``(B,)``.
     """
 
     def __init__(self, num_nodes: int = 11, num_features: int = 3, hidden: int = 256, scale: float = 5.0,
-                 features=DEFAULT_FEATURES):
+                 features=DEFAULT_FEATURES, head: str = "linear"):
         super().__init__()
+        if head not in CRITIC_HEADS:
+            raise ValueError(f"critic head: got {head!r}; allowed: {', '.join(map(repr, CRITIC_HEADS))}")
+        self.head = head
         self.normaliser = _Normaliser(features)
-        self.net = nn.Sequential(nn.Linear(num_nodes * num_features, hidden), nn.Tanh(), nn.Linear(hidden, hidden),
-                                 nn.Tanh(), nn.Linear(hidden, 1), nn.Tanh())
-        self.scale = nn.Parameter(torch.tensor(float(scale)))
+        layers = [nn.Linear(num_nodes * num_features, hidden), nn.Tanh(), nn.Linear(hidden, hidden), nn.Tanh(),
+                  nn.Linear(hidden, 1)]
+        if head == "tanh":
+            layers.append(nn.Tanh())
+            self.scale = nn.Parameter(torch.tensor(float(scale)))
+        self.net = nn.Sequential(*layers)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.scale * self.net(self.normaliser(x).flatten(1))[:, 0]
+        value = self.net(self.normaliser(x).flatten(1))[:, 0]
+        return self.scale * value if self.head == "tanh" else value
 
 
 def action_distribution(z: torch.Tensor) -> torch.distributions.Normal:

@@ -28,7 +28,7 @@ import afc_graph
 from afc_graph.scenario import Scenario, load_scenario, scenario_from_dict
 from afc_graph.solver.atomic import atomic_torch_save
 
-from .policies import Critic, action_distribution, make_policy, to_env_action
+from .policies import CRITIC_HEADS, Critic, action_distribution, make_policy, to_env_action
 
 CHECKPOINT_FORMAT = 1
 
@@ -70,6 +70,9 @@ class PPOConfig:
     """maximum critic epochs per iteration"""
     critic_patience: int = 5
     """critic early stopping: epochs without improvement of the held-out loss"""
+    critic_head: str = "linear"
+    """critic output: "linear", or "tanh" (the published critic: tanh times a learnable scale, which saturates
+    once the returns leave its range; checkpoints made before this field existed used it)"""
     minibatches: int = 4
     """minibatches per epoch"""
     t_end: float | None = None
@@ -94,14 +97,14 @@ class PPOConfig:
                   "minibatches": self.minibatches >= 1, "actor_epochs": self.actor_epochs >= 1,
                   "critic_epochs": self.critic_epochs >= 1, "gamma": 0 < self.gamma <= 1,
                   "gae_lambda": 0 <= self.gae_lambda <= 1, "clip_coef": self.clip_coef > 0,
-                  "policy": self.policy in ("gcn", "egcn", "mlp"),
+                  "policy": self.policy in ("gcn", "egcn", "mlp"), "critic_head": self.critic_head in CRITIC_HEADS,
                   "workers": isinstance(self.workers, int) and 0 <= self.workers <= self.num_envs,
                   "worker_timeout": self.worker_timeout > 0}
         bad = [k for k, ok in checks.items() if not ok]
         if bad:
             raise ValueError(f"PPOConfig.{bad[0]}: got {getattr(self, bad[0])!r}; see the field's docstring "
-                             "for the allowed values (policy: gcn, egcn, mlp; counts >= 1; 0 < gamma <= 1; "
-                             "0 <= workers <= num_envs)")
+                             "for the allowed values (policy: gcn, egcn, mlp; critic_head: linear, tanh; counts >= 1; "
+                             "0 < gamma <= 1; 0 <= workers <= num_envs)")
 
     def scenario_overrides(self) -> dict:
         out = {k: dict(v) for k, v in self.overrides.items()}
@@ -194,7 +197,7 @@ class Trainer:
         n, f = self.env.num_nodes, self.env.num_features
         features = self.scenario.observation.features
         self.actor = make_policy(cfg.policy, n, f, features).to(self.env.device)
-        self.critic = Critic(n, f, features=features).to(self.env.device)
+        self.critic = Critic(n, f, features=features, head=cfg.critic_head).to(self.env.device)
         mean, std = self._pressure_statistics()
         for net in (self.actor, self.critic):
             net.normaliser.set(mean, std)
@@ -407,6 +410,8 @@ def load_checkpoint(path) -> dict:
     if not isinstance(ckpt, dict) or ckpt.get("format_version") != CHECKPOINT_FORMAT:
         found = ckpt.get("format_version") if isinstance(ckpt, dict) else None
         raise ValueError(f"checkpoint {path}: format version {found}, this afc-graph reads {CHECKPOINT_FORMAT}")
+    if isinstance(ckpt.get("ppo_config"), dict):
+        ckpt["ppo_config"].setdefault("critic_head", "tanh")  # written before the field: the tanh critic made it
     return ckpt
 
 

@@ -61,14 +61,20 @@ for target in wake9 ring random11; do
       "${INVARIANCE[@]}" --out "$STUDY/layout_$target" --quiet > /dev/null
 done
 
-# 3. why the policies learn slowly: the actor's epochs stop at the KL target. The paper's target against a
-#    looser one, GCN seed 0 on the fast grid (25 times cheaper; the learning dynamics are what is compared)
-for kl in 0.025 0.1; do
-  out="$STUDY/kl_target/kl$kl"
-  mkdir -p "$STUDY/kl_target"
-  $AFC train --fast-grid --policy gcn --seed 0 --target-kl "$kl" "${KL_TRAIN[@]}" --out "$out" --resume --quiet \
-      > "$out.log"
+# 3. why the policies learn slowly, on the fast grid (25 times cheaper; the learning dynamics are what is
+#    compared), GCN seed 0: (a) the actor's epochs stop at the KL target: the paper's target against a looser
+#    one, with the published tanh critic as first run; (b) that critic saturates once the returns leave its
+#    range and then predicts a constant: the same two runs with the linear critic
+experiment() {  # experiment DIR CRITIC_HEAD KL
+  local out=$1
+  mkdir -p "$(dirname "$out")"
+  $AFC train --fast-grid --policy gcn --seed 0 --critic-head "$2" --target-kl "$3" "${KL_TRAIN[@]}" --out "$out" \
+      --resume --quiet > "$out.log"
   $AFC evaluate --checkpoint "$out/checkpoint.pt" "${KL_EVAL[@]}" --out "$out/eval" --quiet > /dev/null
+}
+for kl in 0.025 0.1; do
+  experiment "$STUDY/kl_target/kl$kl" tanh "$kl"
+  experiment "$STUDY/critic/linear_kl$kl" linear "$kl"
 done
 
 # 4. the summary: summary.md, summary.json, learning_curves.png

@@ -42,7 +42,11 @@ def test_the_study_script_runs_every_step_in_smoke_mode(tmp_path):
         assert (tmp_path / name / "invariance.json").exists(), name
     assert (tmp_path / "learning_curves.png").stat().st_size > 5000
     for kl in ("0.025", "0.1"):
-        run = tmp_path / "kl_target" / f"kl{kl}"
-        assert json.loads((run / "config.json").read_text())["ppo"]["target_kl"] == float(kl)
-        assert (run / "eval" / "evaluation.json").exists()
+        runs = {tmp_path / "kl_target" / f"kl{kl}": "tanh", tmp_path / "critic" / f"linear_kl{kl}": "linear"}
+        for run, head in runs.items():
+            ppo = json.loads((run / "config.json").read_text())["ppo"]
+            assert ppo["target_kl"] == float(kl) and ppo["critic_head"] == head
+            assert (run / "eval" / "evaluation.json").exists()
+    for run in ("gcn_s0", "mlp_s0", "egcn_s0"):
+        assert json.loads((tmp_path / run / "config.json").read_text())["ppo"]["critic_head"] == "linear"
     assert "| gcn_s2 | 1 |" in (tmp_path / "summary.md").read_text()

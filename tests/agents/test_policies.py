@@ -79,9 +79,12 @@ def test_equivariant_gcn_is_odd_under_reflection():
 
 
 def test_critic_and_action_distribution():
-    critic = Critic(11, 3)
+    assert Critic(11, 3)(torch.randn(7, 11, 3)).shape == (7,)
+    critic = Critic(11, 3, head="tanh")
     v = critic(torch.randn(7, 11, 3))
     assert v.shape == (7,) and float(v.abs().max()) <= float(critic.scale.abs()) + 1e-6
+    with pytest.raises(ValueError, match="critic head.*'linear', 'tanh'"):
+        Critic(11, 3, head="relu")
     dist = action_distribution(torch.zeros(4))
     torch.testing.assert_close(dist.mean, torch.full((4,), 0.5))
     torch.testing.assert_close(dist.stddev, torch.full((4,), 0.02))
@@ -104,3 +107,33 @@ def test_features_are_found_by_name_whatever_their_order():
         make_policy("mlp", 11, 2, ("position",))
     with pytest.raises(ValueError, match="needs the position feature"):
         make_policy("egcn", 11, 1, ("pressure",))
+
+
+def _fit_critic(head: str, epochs: int = 50) -> tuple[float, float]:
+    """Explained variance and mean prediction after fitting returns of mean 20 (the critic's updates: Adam at
+    5e-4, 4 minibatches per epoch)."""
+    torch.manual_seed(0)
+    x = torch.randn(640, 11, 3)
+    returns = 20.0 + 4.0 * x[:, 0, 0] - 3.0 * x[:, 4, 0]
+    critic = Critic(11, 3, head=head)
+    critic.normaliser.set(0.0, 1.0)
+    opt = torch.optim.Adam(critic.parameters(), lr=5e-4)
+    for _ in range(epochs):
+        for idx in torch.randperm(len(x)).chunk(4):
+            loss = ((critic(x[idx]) - returns[idx]) ** 2).mean()
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+    with torch.no_grad():
+        v = critic(x)
+    return 1 - float((returns - v).var() / returns.var()), float(v.mean())
+
+
+def test_the_critic_fits_returns_beyond_the_published_critics_range():
+    """Returns of 15-30 are what a learning policy reaches on the cylinder. The published critic (tanh times a
+    learnable scale, 5 at first) saturated there and predicted a constant: its explained variance fell to 1e-6
+    in every study run. The default linear head fits them."""
+    explained, mean = _fit_critic("linear")
+    assert explained > 0.7 and abs(mean - 20.0) < 1.0
+    explained, mean = _fit_critic("tanh")
+    assert explained < 0.05 and mean < 6.0  # stuck at its scale: what the study runs showed

@@ -46,6 +46,22 @@ def test_each_iteration_logs_where_its_time_went_and_older_logs_resume(tmp_path)
     assert len(lines) == 3 and "time/rollout_s" in lines[0]
 
 
+def test_checkpoints_from_before_the_critic_head_resume_with_the_tanh_critic_they_were_made_with(tmp_path):
+    Trainer(PPOConfig(iterations=1, critic_head="tanh", **TINY), tmp_path, progress=False).run()
+    path = tmp_path / "checkpoint.pt"
+    old = torch.load(path, weights_only=True)
+    del old["ppo_config"]["critic_head"]  # as checkpoints were written before the field existed
+    torch.save(old, path)
+    assert load_checkpoint(path)["ppo_config"]["critic_head"] == "tanh"
+    with pytest.raises(ValueError, match="critic_head: 'tanh' in the checkpoint, 'linear' now"):
+        Trainer(PPOConfig(iterations=2, **TINY), tmp_path, resume=True, progress=False)
+    resumed = Trainer(PPOConfig(iterations=2, critic_head="tanh", **TINY), tmp_path, resume=True, progress=False)
+    assert resumed.iteration == 1 and "scale" in dict(resumed.critic.named_parameters())
+    resumed.run()
+    with pytest.raises(ValueError, match="critic_head"):
+        PPOConfig(critic_head="relu")
+
+
 def test_resumed_run_equals_uninterrupted_run(tmp_path):
     full = Trainer(PPOConfig(iterations=3, **TINY), tmp_path / "full", progress=False)
     full.run()

@@ -26,11 +26,13 @@ import torch
 
 import afc_graph
 from afc_graph.scenario import Scenario, load_scenario, scenario_from_dict
-from afc_graph.solver.atomic import atomic_torch_save
+from afc_graph.solver.atomic import atomic_torch_save, content_checksum
 
 from .policies import CRITIC_HEADS, Critic, action_distribution, make_policy, to_env_action
 
-CHECKPOINT_FORMAT = 1
+#: 2: a checksum over all of the content. Version 1 (no checksum) is still read.
+CHECKPOINT_FORMAT = 2
+READABLE_FORMATS = (1, 2)
 
 
 @dataclass(frozen=True)
@@ -369,7 +371,7 @@ class Trainer:
 
     # ------------------------------------------------------------------ checkpoints
     def _payload(self) -> dict:
-        return {
+        payload = {
             "format_version": CHECKPOINT_FORMAT,
             "package_version": afc_graph.__version__,
             "ppo_config": dataclasses.asdict(self.cfg),
@@ -383,6 +385,8 @@ class Trainer:
                     "phases": self.env.phase_generator.get_state()},
             "history": self.history,
         }
+        payload["checksum"] = content_checksum(payload)
+        return payload
 
     def _restore(self, ckpt: dict) -> None:
         self.actor.load_state_dict(ckpt["actor"])
@@ -402,14 +406,19 @@ def save_checkpoint(path, payload: dict) -> None:
 
 
 def load_checkpoint(path) -> dict:
-    """Load with ``weights_only=True`` and check the format version."""
+    """Load with ``weights_only=True``, check the format version and (from version 2 on) the checksum."""
     try:
         ckpt = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:
         raise ValueError(f"checkpoint {path} is unreadable ({type(exc).__name__}: {exc})") from exc
-    if not isinstance(ckpt, dict) or ckpt.get("format_version") != CHECKPOINT_FORMAT:
+    if not isinstance(ckpt, dict) or ckpt.get("format_version") not in READABLE_FORMATS:
         found = ckpt.get("format_version") if isinstance(ckpt, dict) else None
-        raise ValueError(f"checkpoint {path}: format version {found}, this afc-graph reads {CHECKPOINT_FORMAT}")
+        raise ValueError(f"checkpoint {path}: format version {found}, this afc-graph reads "
+                         f"{', '.join(map(str, READABLE_FORMATS))}")
+    if ckpt["format_version"] >= 2:
+        content = {k: v for k, v in ckpt.items() if k != "checksum"}
+        if ckpt.get("checksum") != content_checksum(content):
+            raise ValueError(f"checkpoint {path} failed its checksum: it was corrupted or edited")
     if isinstance(ckpt.get("ppo_config"), dict):
         ckpt["ppo_config"].setdefault("critic_head", "tanh")  # written before the field: the tanh critic made it
     return ckpt

@@ -1,7 +1,9 @@
-"""Atomic file writes: nothing a user made is left half-written."""
+"""Atomic file writes, so that nothing a user made is left half-written, and content checksums."""
 
 from __future__ import annotations
 
+import hashlib
+import json
 import os
 import tempfile
 import time
@@ -45,3 +47,30 @@ def atomic_torch_save(payload, path) -> Path:
         Path(tmp).unlink(missing_ok=True)
         raise
     return path
+
+
+def content_checksum(obj) -> str:
+    """SHA-256 over a nested structure of dicts, lists, tuples, tensors and JSON scalars: every key, every
+    tensor's dtype, shape and bytes, every scalar's value. Equal content gives an equal checksum whatever the
+    order of a dict's keys."""
+    h = hashlib.sha256()
+    _feed(h, obj)
+    return h.hexdigest()
+
+
+def _feed(h, obj) -> None:
+    if isinstance(obj, torch.Tensor):
+        t = obj.detach().cpu().contiguous()
+        h.update(f"T{t.dtype}{tuple(t.shape)}:".encode())
+        h.update(t.reshape(-1).view(torch.uint8).numpy().tobytes())
+    elif isinstance(obj, dict):
+        h.update(f"D{len(obj)}:".encode())
+        for key in sorted(obj, key=repr):
+            h.update(f"{key!r}=".encode())
+            _feed(h, obj[key])
+    elif isinstance(obj, (list, tuple)):
+        h.update(f"L{len(obj)}:".encode())
+        for item in obj:
+            _feed(h, item)
+    else:
+        h.update(f"S{json.dumps(obj, allow_nan=True)};".encode())

@@ -23,7 +23,7 @@ def test_checkpoint_is_self_contained_and_loads_weights_only(tmp_path):
     trainer = Trainer(PPOConfig(iterations=1, **TINY), tmp_path, progress=False)
     trainer.run()
     ckpt = load_checkpoint(tmp_path / "checkpoint.pt")
-    assert ckpt["iteration"] == 1 and ckpt["format_version"] == 1 and ckpt["package_version"]
+    assert ckpt["iteration"] == 1 and ckpt["format_version"] == 2 and ckpt["package_version"]
     assert {"actor", "critic", "actor_opt", "critic_opt", "rng", "scenario", "ppo_config", "history"} <= set(ckpt)
     assert "normaliser.pressure_std" in ckpt["actor"]  # normalisation saved with the weights
     assert (tmp_path / "progress.csv").read_text().splitlines()[0].startswith("iteration,charts/episodic_return")
@@ -46,11 +46,29 @@ def test_each_iteration_logs_where_its_time_went_and_older_logs_resume(tmp_path)
     assert len(lines) == 3 and "time/rollout_s" in lines[0]
 
 
+def test_a_checkpoint_that_was_corrupted_or_edited_fails_its_checksum(tmp_path):
+    Trainer(PPOConfig(iterations=1, **TINY), tmp_path, progress=False).run()
+    path = tmp_path / "checkpoint.pt"
+    ckpt = torch.load(path, weights_only=True)
+    assert len(ckpt["checksum"]) == 64
+    for edit in (lambda c: c["actor"]["head.weight"].view(-1)[0].add_(1e-6),
+                 lambda c: c["history"][-1].update({"charts/episodic_return": 0.0}),
+                 lambda c: c["ppo_config"].update(seed=1)):
+        edited = torch.load(path, weights_only=True)
+        edit(edited)
+        torch.save(edited, tmp_path / "edited.pt")
+        with pytest.raises(ValueError, match="failed its checksum"):
+            load_checkpoint(tmp_path / "edited.pt")
+    torch.save(ckpt, tmp_path / "same.pt")  # saved again unchanged: still verifies
+    assert load_checkpoint(tmp_path / "same.pt")["iteration"] == 1
+
+
 def test_checkpoints_from_before_the_critic_head_resume_with_the_tanh_critic_they_were_made_with(tmp_path):
     Trainer(PPOConfig(iterations=1, critic_head="tanh", **TINY), tmp_path, progress=False).run()
     path = tmp_path / "checkpoint.pt"
     old = torch.load(path, weights_only=True)
-    del old["ppo_config"]["critic_head"]  # as checkpoints were written before the field existed
+    del old["ppo_config"]["critic_head"], old["checksum"]  # as checkpoints were written before both existed
+    old["format_version"] = 1
     torch.save(old, path)
     assert load_checkpoint(path)["ppo_config"]["critic_head"] == "tanh"
     with pytest.raises(ValueError, match="critic_head: 'tanh' in the checkpoint, 'linear' now"):

@@ -69,6 +69,17 @@ def table(rows: list[dict], sources: list[str]) -> dict:
     return {"source": "python benchmarks/accuracy_cost.py --results " + " ".join(sources), "configurations": out}
 
 
+def pareto_front(cost: list[float], error: list[float]) -> list[int]:
+    """Indices of the configurations no other one beats on both cost and error, cheapest first."""
+    order = sorted(range(len(cost)), key=lambda i: (cost[i], error[i]))
+    front, best = [], float("inf")
+    for i in order:
+        if error[i] < best:
+            front.append(i)
+            best = error[i]
+    return front
+
+
 def plot(rows: list[dict], path: Path) -> Path:
     from afc_graph.plots import pyplot
 
@@ -87,8 +98,12 @@ def plot(rows: list[dict], path: Path) -> Path:
                                 (True, "ks", "worst of all, refined grid")):
         xs = [x for x, f in zip(cost, refined) if f == flag]
         ax.plot(xs, [y for y, f in zip(worst, refined) if f == flag], marker, ms=8, mew=2, mfc="none", label=label)
-    for k, (r, x, y) in enumerate(zip(rows, cost, worst)):
-        ax.annotate(r["name"], (x, y), textcoords="offset points", xytext=(4, 6 if k % 2 else -11), fontsize=7)
+    front = pareto_front(cost, worst)
+    ax.plot([cost[i] for i in front], [worst[i] for i in front], color="k", lw=0.8, alpha=0.6,
+            label="frontier (worst error)")
+    for k, i in enumerate(front):  # only the frontier is named: the other points crowd it
+        ax.annotate(rows[i]["name"], (cost[i], worst[i]), textcoords="offset points",
+                    xytext=(4, 6 if k % 2 else -11), fontsize=7)
     ax.axhline(1.0, color="grey", lw=0.8)
     ax.axhline(2.0, color="grey", lw=0.8, ls=":")
     ax.axvline(0.15, color="grey", lw=0.8, ls="--")  # the cost bar
@@ -122,8 +137,8 @@ def main(argv=None) -> None:
         for name, overrides in args.configs or [parse_config(c) for c in DEFAULT_CONFIGS]:
             rows.append(run(name, overrides, args.steps, args.repeats))
             print(json.dumps(rows[-1]), flush=True)
+    rows.sort(key=lambda r: r["cpu_s_per_env_tstar"])  # the table and the figure, cheapest first
     if args.plot:
-        rows.sort(key=lambda r: r["cpu_s_per_env_tstar"])
         print(f"wrote {plot(rows, Path(args.plot))}", file=sys.stderr)
     if args.table:
         Path(args.table).write_text(json.dumps(table(rows, args.results or ["this run"]), indent=1) + "\n")

@@ -33,3 +33,46 @@ def test_a_run_on_an_inaccurate_grid_warns_once_naming_its_errors(monkeypatch):
         accuracy.warn_if_inaccurate(config)  # once per configuration
     with pytest.warns(accuracy.AccuracyWarning, match="has not been measured"):
         accuracy.warn_if_inaccurate(SolverConfig(cells_per_diameter=12))
+
+
+def _accuracy_cost_module():
+    import importlib.util
+    import sys
+    from pathlib import Path
+
+    benchmarks = Path(__file__).resolve().parents[1] / "benchmarks"
+    sys.path.insert(0, str(benchmarks))  # it imports solver_throughput beside it
+    try:
+        spec = importlib.util.spec_from_file_location("accuracy_cost", benchmarks / "accuracy_cost.py")
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+    finally:
+        sys.path.remove(str(benchmarks))
+    return module, benchmarks.parent
+
+
+def test_the_shipped_table_is_what_the_committed_results_say(tmp_path):
+    """``afc_graph/accuracy.json`` is written from the raw results by the benchmark; a result added to the
+    docs but not to the table (or a table edited by hand) fails here. Each configuration appears once: the
+    table is looked up by the full configuration, so a second entry would never be read."""
+    import json
+
+    bench, root = _accuracy_cost_module()
+    shipped = json.loads((root / "afc_graph" / "accuracy.json").read_text())
+    sources = shipped["source"].split("--results ", 1)[1].split()
+    bench.main(["--results", *[str(root / s) for s in sources], "--table", str(tmp_path / "table.json")])
+    assert json.loads((tmp_path / "table.json").read_text())["configurations"] == shipped["configurations"]
+    keys = [json.dumps({**SolverConfig().to_dict(), **c["config"]}, sort_keys=True) for c in shipped["configurations"]]
+    assert len(keys) == len(set(keys))
+
+
+def test_the_refined_80_cells_per_diameter_grid_meets_the_whole_bar():
+    errors = accuracy.measured_errors(SolverConfig(cells_per_diameter=80, refinement_ends=(5.0, 10.0)))
+    assert errors is not None and accuracy.misses(errors) == {}
+
+
+def test_the_frontier_keeps_the_configurations_nothing_beats_on_cost_and_error():
+    bench, _ = _accuracy_cost_module()
+    cost = [0.01, 0.1, 0.05, 0.3, 0.2, 1.0]
+    error = [10.0, 2.0, 3.0, 2.5, 1.5, 1.5]
+    assert bench.pareto_front(cost, error) == [0, 2, 1, 4]

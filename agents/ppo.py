@@ -19,6 +19,7 @@ import os
 import shutil
 import tempfile
 import time
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -33,6 +34,8 @@ from .policies import CRITIC_HEADS, Critic, action_distribution, make_policy, to
 #: 2: a checksum over all of the content. Version 1 (no checksum) is still read.
 CHECKPOINT_FORMAT = 2
 READABLE_FORMATS = (1, 2)
+#: Iterations in a row with the critic's explained variance below 0.01 before the trainer warns.
+STUCK_CRITIC_ITERATIONS = 3
 
 
 @dataclass(frozen=True)
@@ -208,6 +211,7 @@ class Trainer:
         self.noise = torch.Generator().manual_seed(cfg.seed + 1)
         self.env.phase_generator.manual_seed(cfg.seed + 2)
         self.iteration, self.history = 0, []
+        self._warned_stuck = False
         if ckpt is not None:
             self._restore(ckpt)
         self.workers = None
@@ -351,6 +355,7 @@ class Trainer:
                 **clock.row(),
             }
             self.history.append(row)
+            self._warn_if_the_critic_is_stuck()
             save_checkpoint(self.ckpt_path, self._payload())
             _write_csv(self.out / "progress.csv", self.history)
             if writer is not None:
@@ -368,6 +373,19 @@ class Trainer:
         if writer is not None:
             writer.close()
         return self.history
+
+    def _warn_if_the_critic_is_stuck(self) -> None:
+        """Warn once per run when the critic has explained almost none of the returns' variance for
+        ``STUCK_CRITIC_ITERATIONS`` iterations in a row: it predicts one constant for every state."""
+        recent = [h.get("losses/explained_variance", float("nan")) for h in self.history[-STUCK_CRITIC_ITERATIONS:]]
+        if self._warned_stuck or len(recent) < STUCK_CRITIC_ITERATIONS or not all(abs(v) < 0.01 for v in recent):
+            return
+        self._warned_stuck = True
+        hint = (" The tanh critic saturates once the returns leave its range (docs/training.md); the linear one "
+                "(--critic-head linear) does not." if self.cfg.critic_head == "tanh" else "")
+        warnings.warn(f"iteration {self.iteration}: the critic's explained variance has been below 0.01 for "
+                      f"{STUCK_CRITIC_ITERATIONS} iterations ({recent[-1]:.1e} now): it predicts a constant, and "
+                      f"the advantages are the returns less that constant.{hint}", RuntimeWarning, stacklevel=3)
 
     # ------------------------------------------------------------------ checkpoints
     def _payload(self) -> dict:

@@ -82,13 +82,21 @@ def collect(study: Path) -> list[dict]:
             continue
         history = read_progress(run / "progress.csv")
         entry = {"run": run.name, **RUN_NAME.match(run.name).groupdict(), "history": history,
-                 "plateau": plateau([h["charts/episodic_return"] for h in history])}
+                 "plateau": plateau([h["charts/episodic_return"] for h in history]),
+                 "critic_head": _critic_head(run), "critic_explained_variance": float(np.mean(
+                     [h.get("losses/explained_variance", np.nan) for h in history[-5:]]))}
         evaluation = run / "eval" / "evaluation.json"
         if evaluation.exists():
             entry["evaluation"] = json.loads(evaluation.read_text())["windows"]
             entry["actuation"] = actuation_peak(run)
         runs.append(entry)
     return runs
+
+
+def _critic_head(run: Path) -> str:
+    """The run's critic output ("tanh" for runs made before the choice existed, which used it)."""
+    config = run / "config.json"
+    return json.loads(config.read_text())["ppo"].get("critic_head", "tanh") if config.exists() else "–"
 
 
 def _spread(values):
@@ -137,14 +145,15 @@ def _fmt(s, scale=1.0, digits=2):
 
 def markdown(summary: dict, runs: list[dict]) -> str:
     lines = ["# Training study", "", "Mean over seeds, [lowest, highest] seed in brackets.", "",
-             "| run | iterations | final return (last 10) | late gain / total gain | plateaued |",
-             "|---|---|---|---|---|"]
+             "| run | iterations | final return (last 10) | late gain / total gain | plateaued | critic | "
+             "critic's explained variance (last 5) |", "|---|---|---|---|---|---|---|"]
     for r in runs:
         p = r["plateau"]
         share = "–" if p["late_gain_share"] is None else f"{p['late_gain_share']:.1%}"
         final = np.mean([h["charts/episodic_return"] for h in r["history"][-10:]])
         done = "yes" if p["plateaued"] else "no"
-        lines.append(f"| {r['run']} | {p['iterations']} | {final:.2f} | {share} | {done} |")
+        lines.append(f"| {r['run']} | {p['iterations']} | {final:.2f} | {share} | {done} | {r['critic_head']} | "
+                     f"{r['critic_explained_variance']:.2g} |")
     lines += ["", "| policy | window | drag reduction % | r_D | r_F | C_L amplitude (uncontrolled) | ⟨Q/Q_ref⟩ "
               "| Q amplitude |", "|---|---|---|---|---|---|---|---|"]
     for policy, row in summary.items():

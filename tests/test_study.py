@@ -50,3 +50,4 @@ def test_the_study_script_runs_every_step_in_smoke_mode(tmp_path):
     for run in ("gcn_s0", "mlp_s0", "egcn_s0"):
         assert json.loads((tmp_path / run / "config.json").read_text())["ppo"]["critic_head"] == "linear"
     assert "| gcn_s2 | 1 |" in (tmp_path / "summary.md").read_text()
+    assert "| linear |" in (tmp_path / "summary.md").read_text()

@@ -3,6 +3,7 @@ import signal
 import subprocess
 import sys
 import time
+import warnings
 
 import numpy as np
 import pytest
@@ -61,6 +62,26 @@ def test_a_checkpoint_that_was_corrupted_or_edited_fails_its_checksum(tmp_path):
             load_checkpoint(tmp_path / "edited.pt")
     torch.save(ckpt, tmp_path / "same.pt")  # saved again unchanged: still verifies
     assert load_checkpoint(tmp_path / "same.pt")["iteration"] == 1
+
+
+def test_a_critic_that_predicts_a_constant_is_reported(tmp_path, monkeypatch):
+    """The published tanh critic got stuck at a constant in every study run, silently; now the trainer says so."""
+    explained = iter([0.5, 1e-6, 1e-6, 1e-6, 1e-6])
+    update = Trainer.update_critic
+
+    def stuck(self, data):
+        return {**update(self, data), "explained_variance": next(explained)}
+
+    monkeypatch.setattr(Trainer, "update_critic", stuck)
+    trainer = Trainer(PPOConfig(iterations=3, critic_head="tanh", **TINY), tmp_path, progress=False)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        trainer.run()  # 0.5, then two low ones: not yet
+    trainer.cfg = PPOConfig(iterations=5, critic_head="tanh", **TINY)
+    with pytest.warns(RuntimeWarning, match=r"iteration 4: the critic's explained variance has been below 0\.01 "
+                      r"for 3 iterations.*--critic-head linear") as caught:
+        trainer.run()
+    assert sum("explained variance" in str(w.message) for w in caught) == 1  # once per run
 
 
 def test_checkpoints_from_before_the_critic_head_resume_with_the_tanh_critic_they_were_made_with(tmp_path):

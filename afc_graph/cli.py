@@ -19,7 +19,7 @@ def parse_override(item: str) -> tuple[str, object]:
     """``FIELD=VALUE`` of a ``--set`` flag, VALUE read as JSON where it parses (numbers, true/false), else a string."""
     field, sep, value = item.partition("=")
     if not sep or not field:
-        raise argparse.ArgumentTypeError(f"expected FIELD=VALUE (a SolverConfig field), got {item!r}")
+        raise argparse.ArgumentTypeError(f"expected FIELD=VALUE, got {item!r}")
     try:
         return field, json.loads(value)
     except json.JSONDecodeError:

@@ -23,13 +23,14 @@ class DragLiftReward:
         kind: ``"relative_drag"`` or ``"rabault"``.
         alpha: lift penalty weight.
         ema_time: EMA time constant in t*.
+        lift_ema_time: the lift's EMA time constant in t* (default ``None``: ``ema_time``).
         dt: solver step in t*.
         cd_uncontrolled, cd_min: normalisation of ``relative_drag``.
         batch, device, dtype: shape and placement of the ``(B,)`` EMA state.
     """
 
     def __init__(self, kind: str, alpha: float, ema_time: float, dt: float, cd_uncontrolled: float, cd_min: float,
-                 batch: int, device="cpu", dtype=torch.float32):
+                 batch: int, device="cpu", dtype=torch.float32, lift_ema_time: float | None = None):
         if kind not in ("relative_drag", "rabault"):
             raise ValueError(f"DragLiftReward.kind: got {kind!r}; allowed: 'relative_drag', 'rabault'")
         if kind == "relative_drag" and not cd_uncontrolled > cd_min:
@@ -37,6 +38,7 @@ class DragLiftReward:
         self.kind, self.alpha = kind, alpha
         self.cd_uncontrolled, self.cd_min = float(cd_uncontrolled), float(cd_min)
         self.decay = math.exp(-dt / ema_time)
+        self.lift_decay = math.exp(-dt / (lift_ema_time or ema_time))
         self.mean_drag = torch.full((batch,), self.cd_uncontrolled, device=device, dtype=dtype)
         self.mean_lift = torch.zeros(batch, device=device, dtype=dtype)
 
@@ -47,14 +49,8 @@ class DragLiftReward:
 
     def update(self, drag: torch.Tensor, lift: torch.Tensor) -> torch.Tensor:
         """Fold in ``(B, n)`` per-step C_D, C_L and return the ``(B,)`` reward."""
-        n = drag.shape[1]
-        k = torch.arange(n - 1, -1, -1, device=drag.device, dtype=drag.dtype)
-        weights = (1.0 - self.decay) * self.decay**k  # weight of step j is (1 - d) d^(n-1-j)
-        carry = self.decay**n
-        # a product and a sum per row, not a matrix-vector product: a flow's reward must not depend on how many
-        # flows share its batch (rollout workers split a batch and repeat the single-process run exactly)
-        self.mean_drag = carry * self.mean_drag + (drag * weights).sum(1)
-        self.mean_lift = carry * self.mean_lift + (lift * weights).sum(1)
+        self.mean_drag = _ema(self.mean_drag, drag, self.decay)
+        self.mean_lift = _ema(self.mean_lift, lift, self.lift_decay)
         return self.value()
 
     def value(self) -> torch.Tensor:
@@ -63,3 +59,13 @@ class DragLiftReward:
             gain = (self.cd_uncontrolled - self.mean_drag) / (self.cd_uncontrolled - self.cd_min)
             return gain - penalty
         return -self.mean_drag - penalty
+
+
+def _ema(mean: torch.Tensor, series: torch.Tensor, decay: float) -> torch.Tensor:
+    """``mean (B,)`` after folding in ``series (B, n)`` one step at a time with ``decay`` per step."""
+    n = series.shape[1]
+    k = torch.arange(n - 1, -1, -1, device=series.device, dtype=series.dtype)
+    weights = (1.0 - decay) * decay**k  # weight of step j is (1 - d) d^(n-1-j)
+    # a product and a sum per row, not a matrix-vector product: a flow's reward must not depend on how many
+    # flows share its batch (rollout workers split a batch and repeat the single-process run exactly)
+    return decay**n * mean + (series * weights).sum(1)

@@ -183,6 +183,10 @@ class RewardSpec:
     kind: str = "relative_drag"
     alpha: float = 0.2
     ema_time: float = 0.25
+    #: time constant of the lift's average in t*; 0: ``ema_time``. The short default follows the shedding's
+    #: lift almost instantly, so |<C_L>| costs a steady lift no more than the oscillation it replaces; one
+    #: shedding period (about 3.3 t*) averages the oscillation out and penalises a steady lift
+    lift_ema_time: float = 0.0
     cd_uncontrolled: typing.Union[float, str] = "bank"
     cd_min: typing.Union[float, str] = "bank"
 
@@ -425,6 +429,9 @@ def _validate(sc: Scenario) -> None:
                    ("bank.symmetric_time", sc.bank.symmetric_time), ("reward.ema_time", r.ema_time)):
         if not 0 < v <= LIMITS["t_end"]:
             _err(sc, key, v, f"a positive number of t*, at most {LIMITS['t_end']:g}")
+    if not 0 <= r.lift_ema_time <= LIMITS["t_end"]:
+        _err(sc, "reward.lift_ema_time", r.lift_ema_time, f"0 (the same as reward.ema_time) or a positive number "
+             f"of t*, at most {LIMITS['t_end']:g}")
     lo, hi = LIMITS["pressure_scale"]
     if not lo <= o.pressure_scale <= hi:
         _err(sc, "observation.pressure_scale", o.pressure_scale, f"a number in [{lo:g}, {hi:g}]")

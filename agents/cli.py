@@ -9,8 +9,21 @@ import argparse
 import json
 import sys
 
-from afc_graph.cli import add_solver_commands, common_flags
+from afc_graph.cli import add_solver_commands, common_flags, parse_override
 from afc_graph.cli import main as _main
+
+
+def scenario_overrides(items, fast_grid: dict | None = None) -> dict:
+    """Section tables for ``PPOConfig.overrides`` from ``--set SECTION.FIELD=VALUE`` items (and ``--fast-grid``'s
+    ``[flow]``, which a ``--set flow.FIELD`` refines). The scenario checks the sections and fields."""
+    out = {"flow": dict(fast_grid)} if fast_grid else {}
+    for key, value in items:
+        section, dot, name = key.partition(".")
+        if not dot or not section or not name:
+            raise SystemExit(f"train --set: got {key}={value!r}; allowed: SECTION.FIELD=VALUE, e.g. "
+                             "reward.lift_ema_time=3.3 (the sections of a scenario file)")
+        out.setdefault(section, {})[name] = value
+    return out
 
 
 def _cmd_train(args) -> int:
@@ -23,7 +36,7 @@ def _cmd_train(args) -> int:
                     compile=args.compile, actor_lr=args.actor_lr, target_kl=args.target_kl,
                     critic_head=args.critic_head, workers=args.workers, ray_address=args.ray_address,
                     worker_timeout=args.worker_timeout,
-                    overrides={"flow": dict(FAST_GRID)} if args.fast_grid else {})
+                    overrides=scenario_overrides(args.set, FAST_GRID if args.fast_grid else None))
     trainer = Trainer(cfg, args.out, resume=args.resume, progress=not args.quiet, cache_dir=args.cache_dir,
                       overwrite=args.overwrite)
     history = trainer.run()
@@ -135,6 +148,8 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--actor-lr", type=float, default=2e-4, help="initial actor learning rate (default 2e-4)")
     t.add_argument("--target-kl", type=float, default=0.025,
                    help="stop the actor's epochs when a minibatch's approximate KL exceeds this (default 0.025)")
+    t.add_argument("--set", nargs="+", type=parse_override, default=[], metavar="SECTION.FIELD=VALUE",
+                   help="override scenario fields, e.g. reward.lift_ema_time=3.3 episode.t_end=10")
     t.add_argument("--critic-head", choices=["linear", "tanh"], default="linear",
                    help="critic output: linear (default) or tanh, the published critic's tanh times a learnable scale "
                    "(it saturates once the returns leave its range; docs/training.md)")

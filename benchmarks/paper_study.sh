@@ -64,18 +64,22 @@ done
 # 3. why the policies learn slowly, on the fast grid (25 times cheaper; the learning dynamics are what is
 #    compared), GCN seed 0: (a) the actor's epochs stop at the KL target: the paper's target against a looser
 #    one, with the published tanh critic as first run; (b) that critic saturates once the returns leave its
-#    range and then predicts a constant: the same two runs with the linear critic
-experiment() {  # experiment DIR CRITIC_HEAD KL
-  local out=$1
+#    range and then predicts a constant: the same two runs with the linear critic; (c) why the policies learn a
+#    steady bias: the reward's lift average (0.25 t*) lets a steady lift through, so average it over one
+#    shedding period instead
+experiment() {  # experiment DIR CRITIC_HEAD KL [TRAIN FLAGS...]
+  local out=$1 head=$2 kl=$3
+  shift 3
   mkdir -p "$(dirname "$out")"
-  $AFC train --fast-grid --policy gcn --seed 0 --critic-head "$2" --target-kl "$3" "${KL_TRAIN[@]}" --out "$out" \
-      --resume --quiet > "$out.log"
+  $AFC train --fast-grid --policy gcn --seed 0 --critic-head "$head" --target-kl "$kl" "${KL_TRAIN[@]}" "$@" \
+      --out "$out" --resume --quiet > "$out.log"
   $AFC evaluate --checkpoint "$out/checkpoint.pt" "${KL_EVAL[@]}" --out "$out/eval" --quiet > /dev/null
 }
 for kl in 0.025 0.1; do
   experiment "$STUDY/kl_target/kl$kl" tanh "$kl"
   experiment "$STUDY/critic/linear_kl$kl" linear "$kl"
 done
+experiment "$STUDY/reward/lift_period" linear 0.025 --set reward.lift_ema_time=3.3
 
 # 4. the summary: summary.md, summary.json, learning_curves.png
 $PYTHON benchmarks/study_summary.py "$STUDY"

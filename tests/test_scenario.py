@@ -52,6 +52,7 @@ MISTAKES = [
     ("[reward]\nkind = \"lift\"\n", "reward.kind"),
     ("[reward]\ncd_uncontrolled = 2.0\ncd_min = 2.5\n", "reward.cd_min"),
     ("[reward]\ncd_min = \"bnak\"\n", "reward.cd_min"),
+    ("[reward]\nlift_ema_time = -1.0\n", "reward.lift_ema_time"),
     ("[observation]\nfeatures = [\"pressure\", \"velocity\"]\n", "observation.features"),
     ("[observation]\npressure_reference = \"inlet\"\n", "observation.pressure_reference"),
     ("[graph]\nconnectivity = \"full\"\n", "graph.connectivity"),

@@ -47,6 +47,8 @@ def test_the_study_script_runs_every_step_in_smoke_mode(tmp_path):
             ppo = json.loads((run / "config.json").read_text())["ppo"]
             assert ppo["target_kl"] == float(kl) and ppo["critic_head"] == head
             assert (run / "eval" / "evaluation.json").exists()
+    reward = json.loads((tmp_path / "reward" / "lift_period" / "config.json").read_text())["scenario"]["reward"]
+    assert reward["lift_ema_time"] == 3.3 and (tmp_path / "reward" / "lift_period" / "eval").is_dir()
     for run in ("gcn_s0", "mlp_s0", "egcn_s0"):
         assert json.loads((tmp_path / run / "config.json").read_text())["ppo"]["critic_head"] == "linear"
     assert "| gcn_s2 | 1 |" in (tmp_path / "summary.md").read_text()

@@ -91,7 +91,7 @@ class CylinderEnv:
                 "the relative_drag reward; at this resolution the bank's values do not; set them explicitly "
                 "in [reward] or use kind = \"rabault\"")
         self.reward_fn = DragLiftReward(r.kind, r.alpha, r.ema_time, config.dt, cd_nc, cd_min, num_envs,
-                                        self.device, dtype)
+                                        self.device, dtype, lift_ema_time=r.lift_ema_time or None)
         self._phases_allowed = torch.tensor(sc.episode.start_phases, dtype=torch.long)
         #: draws the start phases; its state is part of a training checkpoint
         self.phase_generator = torch.Generator().manual_seed(0)

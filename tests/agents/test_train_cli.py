@@ -237,3 +237,20 @@ def test_evaluation_json_is_strict_and_short_runs_average_their_second_half(tmp_
                              flow=FAST, bank=TEST_BANK)
     res = ev.rollout(env, None, 4.0)
     assert res["u_window"] == (2.0, 4.0) and not np.array_equal(res["u_mean"], res["u_now"])
+
+
+def test_train_set_overrides_scenario_fields_and_refines_the_fast_grid(tmp_path):
+    from afc_graph.scenario import FAST_GRID
+    from agents.cli import scenario_overrides
+
+    got = scenario_overrides([("reward.lift_ema_time", 3.3), ("flow.lattice_velocity", 0.04)], FAST_GRID)
+    assert got == {"flow": {**FAST_GRID, "lattice_velocity": 0.04}, "reward": {"lift_ema_time": 3.3}}
+    with pytest.raises(SystemExit, match="SECTION.FIELD=VALUE"):
+        scenario_overrides([("lift_ema_time", 3.3)])
+    overrides = {**TINY["overrides"], "reward": {"lift_ema_time": 3.3}}
+    trainer = Trainer(PPOConfig(iterations=1, **{**TINY, "overrides": overrides}), tmp_path, progress=False)
+    dt = trainer.env.flow.config.dt
+    assert trainer.env.reward_fn.lift_decay == pytest.approx(np.exp(-dt / 3.3))
+    assert trainer.env.reward_fn.decay == pytest.approx(np.exp(-dt / 0.25))
+    done = _cli("train", "--set", "reward.lift_ema_tim=3", "--out", str(tmp_path / "x"), "--iterations", "1")
+    assert done.returncode != 0 and "lift_ema_tim" in done.stderr and "allowed" in done.stderr

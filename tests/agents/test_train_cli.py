@@ -81,7 +81,7 @@ def test_a_critic_that_predicts_a_constant_is_reported(tmp_path, monkeypatch):
     with pytest.warns(RuntimeWarning, match=r"iteration 4: the critic's explained variance has been below 0\.01 "
                       r"for 3 iterations.*--critic-head linear") as caught:
         trainer.run()
-    assert sum("explained variance" in str(w.message) for w in caught) == 1  # once per run
+    assert sum("explained variance" in str(w.message) for w in caught) == 1  # once per trainer
 
 
 def test_checkpoints_from_before_the_critic_head_resume_with_the_tanh_critic_they_were_made_with(tmp_path):

@@ -375,8 +375,8 @@ class Trainer:
         return self.history
 
     def _warn_if_the_critic_is_stuck(self) -> None:
-        """Warn once per trainer (a resumed run may warn again) when the critic has explained almost none of the returns' variance for
-        ``STUCK_CRITIC_ITERATIONS`` iterations in a row: it predicts one constant for every state."""
+        """Warn once per trainer (a resumed run may warn again) when the critic has explained almost none of
+        the returns' variance for ``STUCK_CRITIC_ITERATIONS`` iterations in a row: it predicts one constant."""
         recent = [h.get("losses/explained_variance", float("nan")) for h in self.history[-STUCK_CRITIC_ITERATIONS:]]
         if self._warned_stuck or len(recent) < STUCK_CRITIC_ITERATIONS or not all(abs(v) < 0.01 for v in recent):
             return

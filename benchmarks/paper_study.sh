@@ -8,10 +8,12 @@
 #   bash benchmarks/paper_study.sh --smoke    # every step on the fast grid with tiny budgets (CI runs it)
 #
 # Every training run resumes from the checkpoint in its directory (--resume), so the study spans working
-# sessions: rerun the script to continue. ITERATIONS (default 300) is each run's budget, WORKERS the Ray
-# rollout workers per run (docs/scaling.md; default 0: the native kernel on this machine's cores),
-# RAY_ADDRESS a running Ray cluster to put them on, STUDY the output directory. Commit the run
-# directories (checkpoints are small) when you stop.
+# sessions: rerun the script to continue. ITERATIONS (default 300) is each run's budget, JOBS the runs
+# trained at once (default 1; each gets an equal share of the cores as its kernel threads: two runs of one
+# thread each do more iterations per hour on 2 cores than one run of two threads), WORKERS the Ray rollout
+# workers per run (docs/scaling.md; default 0: the native kernel on this machine's cores), RAY_ADDRESS a
+# running Ray cluster to put them on, STUDY the output directory. Commit the run directories (checkpoints
+# are small) when you stop.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 AFC=${AFC:-.venv/bin/afc-graph}
@@ -43,10 +45,22 @@ run() {  # run POLICY SEED [SCENARIO]: train (resuming), then evaluate greedily
   $AFC evaluate --checkpoint "$out/checkpoint.pt" "${EVAL[@]}" --out "$out/eval" --quiet > /dev/null
 }
 
-# 1. training and greedy evaluation (t* in [10, 20] and [50, 100] against the uncontrolled and symmetric flows)
-for seed in 0 1 2; do run gcn "$seed"; done
-for seed in 0 1; do run mlp "$seed"; done
-run egcn 0 cylinder11_centred
+# 1. training and greedy evaluation (t* in [10, 20] and [50, 100] against the uncontrolled and symmetric flows),
+#    JOBS runs at a time
+JOBS=${JOBS:-1}
+THREADS=$(( $(nproc) / JOBS > 0 ? $(nproc) / JOBS : 1 ))
+launch() {
+  if (( JOBS > 1 )); then
+    OMP_NUM_THREADS=$THREADS run "$@" &
+    if (( $(jobs -rp | wc -l) >= JOBS )); then wait -n; fi  # a failed run stops the script (set -e)
+  else
+    run "$@"
+  fi
+}
+for seed in 0 1 2; do launch gcn "$seed"; done
+for seed in 0 1; do launch mlp "$seed"; done
+launch egcn 0 cylinder11_centred
+for pid in $(jobs -p); do wait "$pid"; done
 
 # 2. invariance on these policies: shuffled probes, reflection, rotation, zero-shot layout transfer
 ckpt() { echo "$STUDY/$1/checkpoint.pt"; }

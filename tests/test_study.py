@@ -31,7 +31,8 @@ def test_the_plateau_criterion():
 
 
 def test_the_study_script_runs_every_step_in_smoke_mode(tmp_path):
-    env = {**os.environ, "AFC": f"{sys.executable} -m agents.cli", "PYTHON": sys.executable, "STUDY": str(tmp_path)}
+    env = {**os.environ, "AFC": f"{sys.executable} -m agents.cli", "PYTHON": sys.executable, "STUDY": str(tmp_path),
+           "JOBS": "2"}  # the runs two at a time, as on this machine's two cores
     done = subprocess.run(["bash", str(ROOT / "benchmarks" / "paper_study.sh"), "--smoke"], cwd=ROOT, env=env,
                           capture_output=True, text=True, timeout=900)
     assert done.returncode == 0, done.stderr[-3000:]

@@ -179,7 +179,8 @@ class Critic(nn.Module):
     through a tanh and is multiplied by one learnable scale (initially ``scale``), so it can only reach
     values inside ±scale. The returns of a learning policy leave that range (they reach 15-30 on the
     cylinder within tens of iterations); the tanh then saturates, its gradient vanishes, and the critic
-    predicts the constant ``scale`` from then on (docs/training.md, "The critic"). Hence the linear default.
+    predicts the constant ``scale`` from then on (docs/training.md, "the published critic saturates"). Hence the
+    linear default.
 
     Shapes:
         x ``(B, N, F)`` -> value ``(B,)``.

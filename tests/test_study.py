@@ -50,6 +50,12 @@ def test_the_study_script_runs_every_step_in_smoke_mode(tmp_path):
             assert (run / "eval" / "evaluation.json").exists()
     reward = json.loads((tmp_path / "reward" / "lift_period" / "config.json").read_text())["scenario"]["reward"]
     assert reward["lift_ema_time"] == 3.3 and (tmp_path / "reward" / "lift_period" / "eval").is_dir()
+    compared = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "compare_runs.py"), f"a={tmp_path / 'gcn_s0'}",
+                               f"b={tmp_path / 'critic' / 'linear_kl0.1'}", "--out", str(tmp_path / "c.png")],
+                              capture_output=True, text=True, timeout=120)
+    rows = [json.loads(line) for line in compared.stdout.splitlines()]
+    assert [(r["run"], r["iterations"]) for r in rows] == [("a", 1), ("b", 1)], compared.stderr[-2000:]
+    assert (tmp_path / "c.png").stat().st_size > 5000
     for run in ("gcn_s0", "mlp_s0", "egcn_s0"):
         assert json.loads((tmp_path / run / "config.json").read_text())["ppo"]["critic_head"] == "linear"
     assert "| gcn_s2 | 1 |" in (tmp_path / "summary.md").read_text()

@@ -384,8 +384,8 @@ class Trainer:
         hint = (" The tanh critic saturates once the returns leave its range (docs/training.md); the linear one "
                 "(--critic-head linear) does not." if self.cfg.critic_head == "tanh" else "")
         warnings.warn(f"iteration {self.iteration}: the critic's explained variance has been below 0.01 for "
-                      f"{STUCK_CRITIC_ITERATIONS} iterations ({recent[-1]:.1e} now): it predicts a constant, and "
-                      f"the advantages are the returns less that constant.{hint}", RuntimeWarning, stacklevel=3)
+                      f"{STUCK_CRITIC_ITERATIONS} iterations ({recent[-1]:.1e} now): it predicts a constant, so the "
+                      f"advantages credit only the next few rewards.{hint}", RuntimeWarning, stacklevel=3)
 
     # ------------------------------------------------------------------ checkpoints
     def _payload(self) -> dict:

@@ -160,7 +160,8 @@ def markdown(summary: dict, runs: list[dict]) -> str:
         for window in ("t10-20", "t50-100"):
             if window in row:
                 w = row[window]
-                seeds = f"{len(row['seeds'])} seed" + ("s" if len(row["seeds"]) > 1 else "")
+                n = w["drag_reduction_percent"]["n"]  # the seeds evaluated, not the seeds started
+                seeds = f"{n} seed" + ("s" if n > 1 else "") + " evaluated"
                 lines.append(f"| {policy.upper()} ({seeds}) | {window[1:].replace('-', '–')} | "
                              f"{_fmt(w['drag_reduction_percent'])} | {_fmt(w['r_D'], 100, 1)}% | "
                              f"{_fmt(w['r_F'], 100, 1)}% | {_fmt(w['amp_cl'], 1, 3)} "

@@ -36,6 +36,8 @@ CHECKPOINT_FORMAT = 2
 READABLE_FORMATS = (1, 2)
 #: Iterations in a row with the critic's explained variance below 0.01 before the trainer warns.
 STUCK_CRITIC_ITERATIONS = 3
+#: The critic of runs made before ``PPOConfig.critic_head`` existed.
+LEGACY_CRITIC_HEAD = "tanh"
 
 
 @dataclass(frozen=True)
@@ -438,7 +440,7 @@ def load_checkpoint(path) -> dict:
         if ckpt.get("checksum") != content_checksum(content):
             raise ValueError(f"checkpoint {path} failed its checksum: it was corrupted or edited")
     if isinstance(ckpt.get("ppo_config"), dict):
-        ckpt["ppo_config"].setdefault("critic_head", "tanh")  # written before the field: the tanh critic made it
+        ckpt["ppo_config"].setdefault("critic_head", LEGACY_CRITIC_HEAD)  # written before the field existed
     return ckpt
 
 

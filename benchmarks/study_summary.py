@@ -25,6 +25,8 @@ from pathlib import Path
 import numpy as np
 from scipy.signal import welch
 
+from agents.ppo import LEGACY_CRITIC_HEAD
+
 #: Published results on the same benchmark, as their papers state them (drag reduction, r_D).
 PUBLISHED = [
     ("seed paper, GCN and MLP alike (FLEXI, Ma 0.2, 11 probes)",
@@ -96,7 +98,7 @@ def collect(study: Path) -> list[dict]:
 def _critic_head(run: Path) -> str:
     """The run's critic output ("tanh" for runs made before the choice existed, which used it)."""
     config = run / "config.json"
-    return json.loads(config.read_text())["ppo"].get("critic_head", "tanh") if config.exists() else "–"
+    return json.loads(config.read_text())["ppo"].get("critic_head", LEGACY_CRITIC_HEAD) if config.exists() else "–"
 
 
 def _spread(values):

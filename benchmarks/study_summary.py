@@ -5,6 +5,10 @@ A study directory holds one run per policy and seed, ``<policy>_s<seed>/`` (``pr
 ``summary.json``, ``summary.md`` and ``learning_curves.png`` (return and mean C_D per iteration: the
 mean over seeds, shaded from the lowest to the highest seed), and prints the JSON.
 
+Seeds of one policy may have reached different iterations (a study spans sessions): the policy's return
+is compared at the iteration all its seeds have reached, and each evaluation names the iteration of the
+checkpoint it was made from (marked stale in the run table when training went on after it).
+
 Plateau criterion: a run has plateaued when its return, smoothed over a window of 10% of its iterations,
 gained less than 2% of the run's total gain over the last 20% of the iterations (and the run has at least
 50 iterations). The actuation's spectrum is the Welch estimate of Q(t) over t* in [50, 100]; its peak is
@@ -89,7 +93,9 @@ def collect(study: Path) -> list[dict]:
                      [h.get("losses/explained_variance", np.nan) for h in history[-5:]]))}
         evaluation = run / "eval" / "evaluation.json"
         if evaluation.exists():
-            entry["evaluation"] = json.loads(evaluation.read_text())["windows"]
+            report = json.loads(evaluation.read_text())
+            entry["evaluation"] = report["windows"]
+            entry["evaluated_at"] = report.get("iterations")  # the checkpoint's iteration when evaluated
             entry["actuation"] = actuation_peak(run)
         runs.append(entry)
     return runs
@@ -114,11 +120,13 @@ def summarise(runs: list[dict]) -> dict:
         by_policy.setdefault(r["policy"], []).append(r)
     out = {}
     for policy, group in by_policy.items():
+        matched = min(r["plateau"]["iterations"] for r in group)  # the iterations every seed has reached
         row = {"seeds": [int(r["seed"]) for r in group],
                "iterations": [r["plateau"]["iterations"] for r in group],
                "plateaued": [r["plateau"]["plateaued"] for r in group],
-               "final_return": _spread([np.mean([h["charts/episodic_return"] for h in r["history"][-10:]])
-                                        for r in group])}
+               "matched_iteration": matched,
+               "return_at_matched": _spread([_return_at(r["history"], matched) for r in group]),
+               "evaluated_at": [r["evaluated_at"] for r in group if "evaluation" in r]}
         for window in ("t10-20", "t50-100"):
             evals = [r["evaluation"][window] for r in group if window in r.get("evaluation", {})]
             if evals:
@@ -137,6 +145,22 @@ def summarise(runs: list[dict]) -> dict:
     return out
 
 
+def _return_at(history: list[dict], iteration: int, span: int = 10) -> float:
+    """The mean episodic return over the ``span`` iterations that end at ``iteration`` (1-based)."""
+    rows = history[max(0, iteration - span):iteration]
+    return float(np.mean([h["charts/episodic_return"] for h in rows]))
+
+
+def _evaluated(r: dict) -> str:
+    """When the run's evaluation was made: its iteration, marked stale if training went on since."""
+    at = r.get("evaluated_at")
+    if "evaluation" not in r:
+        return "–"
+    if at is None:
+        return "?"
+    return f"{at}" if at == r["plateau"]["iterations"] else f"{at} (stale)"
+
+
 def _fmt(s, scale=1.0, digits=2):
     if s is None:
         return "–"
@@ -148,14 +172,18 @@ def _fmt(s, scale=1.0, digits=2):
 def markdown(summary: dict, runs: list[dict]) -> str:
     lines = ["# Training study", "", "Mean over seeds, [lowest, highest] seed in brackets.", "",
              "| run | iterations | final return (last 10) | late gain / total gain | plateaued | critic | "
-             "critic's explained variance (last 5) |", "|---|---|---|---|---|---|---|"]
+             "critic's explained variance (last 5) | evaluated at iteration |", "|---|---|---|---|---|---|---|---|"]
     for r in runs:
         p = r["plateau"]
         share = "–" if p["late_gain_share"] is None else f"{p['late_gain_share']:.1%}"
         final = np.mean([h["charts/episodic_return"] for h in r["history"][-10:]])
         done = "yes" if p["plateaued"] else "no"
         lines.append(f"| {r['run']} | {p['iterations']} | {final:.2f} | {share} | {done} | {r['critic_head']} | "
-                     f"{r['critic_explained_variance']:.2g} |")
+                     f"{r['critic_explained_variance']:.2g} | {_evaluated(r)} |")
+    lines += ["", "Return at the iteration every seed of a policy has reached (mean over its last 10 iterations):",
+              "", "| policy | seeds | iteration | return |", "|---|---|---|---|"]
+    lines += [f"| {policy.upper()} | {len(row['seeds'])} | {row['matched_iteration']} | "
+              f"{_fmt(row['return_at_matched'])} |" for policy, row in summary.items()]
     lines += ["", "| policy | window | drag reduction % | r_D | r_F | C_L amplitude (uncontrolled) | ⟨Q/Q_ref⟩ "
               "| Q amplitude |", "|---|---|---|---|---|---|---|---|"]
     for policy, row in summary.items():
@@ -163,7 +191,8 @@ def markdown(summary: dict, runs: list[dict]) -> str:
             if window in row:
                 w = row[window]
                 n = w["drag_reduction_percent"]["n"]  # the seeds evaluated, not the seeds started
-                seeds = f"{n} seed" + ("s" if n > 1 else "") + " evaluated"
+                at = ", ".join(str(i) for i in row["evaluated_at"])
+                seeds = f"{n} seed" + ("s" if n > 1 else "") + f" evaluated, at iteration{'s' if n > 1 else ''} {at}"
                 lines.append(f"| {policy.upper()} ({seeds}) | {window[1:].replace('-', '–')} | "
                              f"{_fmt(w['drag_reduction_percent'])} | {_fmt(w['r_D'], 100, 1)}% | "
                              f"{_fmt(w['r_F'], 100, 1)}% | {_fmt(w['amp_cl'], 1, 3)} "

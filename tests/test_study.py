@@ -60,3 +60,31 @@ def test_the_study_script_runs_every_step_in_smoke_mode(tmp_path):
         assert json.loads((tmp_path / run / "config.json").read_text())["ppo"]["critic_head"] == "linear"
     assert "| gcn_s2 | 1 |" in (tmp_path / "summary.md").read_text()
     assert "| linear |" in (tmp_path / "summary.md").read_text()
+
+
+def _fake_run(study: Path, name: str, returns, evaluated_at=None):
+    run = study / name
+    run.mkdir()
+    rows = ["charts/episodic_return,charts/mean_drag"] + [f"{r},3.1" for r in returns]
+    (run / "progress.csv").write_text("\n".join(rows) + "\n")
+    if evaluated_at is not None:
+        side = {"mean_cd": 3.1, "amp_cl": 0.5, "mean_q": 0.0, "amp_q": 0.01}
+        window = {"drag_reduction_percent": 3.0, "r_D": -0.5, "r_F": -0.5, "controlled": side, "uncontrolled": side}
+        report = {"iterations": evaluated_at, "windows": {"t10-20": window, "t50-100": window}}
+        (run / "eval").mkdir()
+        (run / "eval" / "evaluation.json").write_text(json.dumps(report))
+
+
+def test_seeds_at_different_iterations_are_compared_where_all_have_reached(tmp_path):
+    module = _summary_module()
+    _fake_run(tmp_path, "gcn_s0", np.arange(30.0), evaluated_at=25)  # trained on after its evaluation
+    _fake_run(tmp_path, "gcn_s1", np.arange(12.0) * 2, evaluated_at=12)
+    runs = module.collect(tmp_path)
+    summary = module.summarise(runs)["gcn"]
+    assert summary["matched_iteration"] == 12 and summary["evaluated_at"] == [25, 12]
+    # the last 10 of the first 12 iterations: returns 2..11 and 4..22
+    assert summary["return_at_matched"]["min"] == np.mean(np.arange(2.0, 12.0))
+    assert summary["return_at_matched"]["max"] == np.mean(np.arange(2.0, 12.0) * 2)
+    text = module.markdown(module.summarise(runs), runs)
+    assert "| 25 (stale) |" in text and "| 12 |" in text
+    assert "2 seeds evaluated, at iterations 25, 12" in text

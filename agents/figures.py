@@ -136,8 +136,8 @@ def wake_animation(env, res, path, label, fps: int = 8):
 
 def training_curves(groups, path):
     """Return and mean C_D per iteration. ``groups``: list of (label, list of history rows per seed); with
-    several seeds the line is their mean, shaded from the lowest to the highest seed (over the iterations
-    every seed has reached)."""
+    several seeds the thick line is their mean, shaded from the lowest to the highest seed, over the
+    iterations every seed has reached; each seed is also drawn as a thin line over all its iterations."""
     plt = _plt()
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.4))
     for label, histories in groups:
@@ -148,6 +148,9 @@ def training_curves(groups, path):
             line, = ax.plot(it, data.mean(0), label=label)
             if len(histories) > 1:
                 ax.fill_between(it, data.min(0), data.max(0), color=line.get_color(), alpha=0.25, lw=0)
+                for h in histories:
+                    ax.plot(np.arange(1, len(h) + 1), [row[key] for row in h], color=line.get_color(), lw=0.6,
+                            alpha=0.6)
     axes[0].set_ylabel("episodic return")
     axes[1].set_ylabel("mean $C_D$ over the episode")
     for ax in axes:

@@ -2,8 +2,9 @@
 
 A study directory holds one run per policy and seed, ``<policy>_s<seed>/`` (``progress.csv``, and
 ``eval/evaluation.json`` with ``eval/series.npz`` once evaluated). This writes into the study directory
-``summary.json``, ``summary.md`` and ``learning_curves.png`` (return and mean C_D per iteration: the
-mean over seeds, shaded from the lowest to the highest seed), and prints the JSON.
+``summary.json``, ``summary.md``, ``learning_curves.png`` (return and mean C_D per iteration: the
+mean over seeds, shaded from the lowest to the highest seed) and ``actuation_spectra.png`` (the spectra
+of Q and C_L of every evaluated run over t* in [50, 100]), and prints the JSON.
 
 Seeds of one policy may have reached different iterations (a study spans sessions): the policy's return
 is compared at the iteration all its seeds have reached, and each evaluation names the iteration of the
@@ -63,8 +64,10 @@ def read_progress(path: Path) -> list[dict]:
         return [{k: float(v) for k, v in row.items() if v not in ("", None)} for row in csv.DictReader(fh)]
 
 
-def actuation_peak(run: Path, window=(50.0, 100.0)):
-    """Peak frequencies (f D / U_b) of Q of the controlled flow and of C_L of the uncontrolled one."""
+def spectra(run: Path, window=(50.0, 100.0)):
+    """Welch spectra over ``window`` of the controlled flow's Q/Q_ref and C_L and of the uncontrolled C_L:
+    ``(frequencies f D / U_b, {"q": ..., "cl": ..., "cl_uncontrolled": ...})``, or None without a long
+    enough evaluation."""
     path = run / "eval" / "series.npz"
     if not path.exists():
         return None
@@ -75,10 +78,60 @@ def actuation_peak(run: Path, window=(50.0, 100.0)):
         return None
     fs = 1.0 / float(t[1] - t[0])
     out = {}
-    for name, series in (("q", s["q"][0, m]), ("cl_uncontrolled", s["cl"][1, m])):
-        f, pxx = welch(series - series.mean(), fs=fs, nperseg=min(m.sum(), 4096))
-        out[f"{name}_peak_st"] = float(f[1:][np.argmax(pxx[1:])])
-    return out
+    for name, series in (("q", s["q"][0, m]), ("cl", s["cl"][0, m]), ("cl_uncontrolled", s["cl"][1, m])):
+        # one Hann-windowed segment over the whole window: bins of 0.02 in f D / U_b over 50 t* (the
+        # series are nearly periodic, so there is little noise to average away)
+        f, out[name] = welch(series - series.mean(), fs=fs, nperseg=int(m.sum()))
+    return f, out
+
+
+def actuation_peak(run: Path, window=(50.0, 100.0)):
+    """Peak frequencies (f D / U_b) of Q of the controlled flow and of C_L of the uncontrolled one."""
+    found = spectra(run, window)
+    if found is None:
+        return None
+    f, psd = found
+    return {f"{name}_peak_st": _peak(f, psd[name]) for name in ("q", "cl_uncontrolled")}
+
+
+def _peak(f: np.ndarray, psd: np.ndarray) -> float:
+    """The frequency of the spectrum's highest peak (f > 0), refined between bins by a parabola through the
+    logarithm of the power at the peak's bin and its two neighbours."""
+    k = 1 + int(np.argmax(psd[1:]))
+    if k + 1 >= len(psd):
+        return float(f[k])
+    a, b, c = np.log(psd[k - 1:k + 2])
+    shift = 0.5 * (a - c) / (a - 2 * b + c) if a - 2 * b + c != 0 else 0.0
+    return float(f[k] + shift * (f[1] - f[0]))
+
+
+def actuation_spectra(study: Path, runs: list[dict], path: Path) -> bool:
+    """Figure: the spectra of Q/Q_ref (left) and of C_L, controlled and uncontrolled (right), of every
+    evaluated run over t* in [50, 100]. Returns whether there was anything to draw."""
+    found = [(r["run"], spectra(study / r["run"])) for r in runs if r.get("actuation")]
+    found = [(name, s) for name, s in found if s is not None]
+    if not found:
+        return False
+    from afc_graph.plots import pyplot
+
+    plt = pyplot()
+    fig, (left, right) = plt.subplots(1, 2, figsize=(10, 3.4))
+    shown = lambda f: (f > 0) & (f <= 1.5)  # noqa: E731
+    for name, (f, psd) in found:
+        line, = left.semilogy(f[shown(f)], psd["q"][shown(f)], lw=0.9, label=name)
+        right.semilogy(f[shown(f)], psd["cl"][shown(f)], lw=0.9, color=line.get_color(), label=name)
+    f, psd = found[0][1]
+    right.semilogy(f[shown(f)], psd["cl_uncontrolled"][shown(f)], lw=0.9, color="0.4", ls="--",
+                   label="uncontrolled")
+    for ax, what in ((left, "$Q/Q_{ref}$"), (right, "$C_L$")):
+        ax.set_xlim(0, 1.5)
+        ax.set_xlabel("$f D / U_b$")
+        ax.set_ylabel(f"power spectral density of {what}")
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return True
 
 
 def collect(study: Path) -> list[dict]:
@@ -230,6 +283,7 @@ def main(argv=None) -> dict:
     (args.study / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False))
     (args.study / "summary.md").write_text(markdown(summary, runs))
     learning_curves(runs, args.study / "learning_curves.png")
+    actuation_spectra(args.study, runs, args.study / "actuation_spectra.png")
     print(json.dumps(summary))
     return summary
 

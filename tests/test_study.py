@@ -88,3 +88,18 @@ def test_seeds_at_different_iterations_are_compared_where_all_have_reached(tmp_p
     text = module.markdown(module.summarise(runs), runs)
     assert "| 25 (stale) |" in text and "| 12 |" in text
     assert "2 seeds evaluated, at iterations 25, 12" in text
+
+
+def test_the_actuation_spectrum_finds_a_peak_between_its_bins(tmp_path):
+    module = _summary_module()
+    t = np.arange(1, 33201) * 0.003  # an evaluation's sampling over t* in (0, 99.6]
+    q = np.stack([0.01 * np.sin(2 * np.pi * 0.307 * t), np.zeros_like(t)])
+    cl = np.stack([np.sin(2 * np.pi * 0.29 * t), np.sin(2 * np.pi * 0.3013 * t) + 0.1 * np.sin(2 * np.pi * 0.9 * t)])
+    (tmp_path / "eval").mkdir()
+    np.savez(tmp_path / "eval" / "series.npz", t=t, cd=np.zeros_like(q), cl=cl, q=q)
+    peaks = module.actuation_peak(tmp_path)
+    # bins of 0.02 over [50, 100]: 0.307 and 0.3013 both lie between bins
+    assert abs(peaks["q_peak_st"] - 0.307) < 0.002 and abs(peaks["cl_uncontrolled_peak_st"] - 0.3013) < 0.002
+    runs = [{"run": ".", "actuation": peaks}]
+    assert module.actuation_spectra(tmp_path, runs, tmp_path / "spectra.png")
+    assert (tmp_path / "spectra.png").stat().st_size > 5000

@@ -105,7 +105,7 @@ def _cmd_invariance(args) -> int:
                                      "(its input size is fixed); use a GCN checkpoint")
                 target = load_scenario(args.transform.split("=", 1)[1], flow=grid_of(scenario.flow))
                 rep = invariance.layout_transfer(policy, scenario, target, phase=seed % phases, **kw)
-            reports.append((f"{cfg.policy.upper()} seed {seed}", rep, checkpoint))
+            reports.append((f"{cfg.policy.upper()}, training seed {cfg.seed}", rep, checkpoint))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     rows = [{"policy": label, "checkpoint": str(ck), **rep.summary()} for label, rep, ck in reports]
@@ -117,7 +117,7 @@ def _cmd_invariance(args) -> int:
     (out / "invariance.md").write_text("\n".join(lines) + "\n")
     firsts = {}
     for label, rep, ck in reports:
-        firsts.setdefault(ck, (label.split(" seed")[0], rep))
+        firsts.setdefault(ck, (label, rep))  # each checkpoint's first start phase or permutation
     figures.invariance_comparison(list(firsts.values()), out / "invariance.png")
     print(json.dumps(rows))
     return 0

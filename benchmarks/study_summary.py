@@ -214,6 +214,60 @@ def _evaluated(r: dict) -> str:
     return f"{at}" if at == r["plateau"]["iterations"] else f"{at} (stale)"
 
 
+#: The invariance experiments' directories in a study (written by ``afc-graph invariance``).
+INVARIANCE = ("permute", "reflect", "rotate", "layout_wake9", "layout_ring", "layout_random11")
+
+
+def invariance(study: Path) -> dict:
+    """Each invariance experiment's rows grouped by policy: the training seeds, how many checks passed,
+    the largest same-state action difference and the spread of the drag figures over seeds and phases."""
+    out = {}
+    for name in INVARIANCE:
+        path = study / name / "invariance.json"
+        if not path.exists():
+            continue
+        groups = {}
+        for row in json.loads(path.read_text()):
+            groups.setdefault(row["policy"].split(",")[0].split(" ")[0].lower(), []).append(row)
+        out[name] = {}
+        for policy, rows in groups.items():
+            entry = {"checkpoints": sorted({r["checkpoint"] for r in rows}), "checks": len(rows)}
+            if name.startswith("layout_"):
+                entry["drag_reduction_own_percent"] = _spread([r["drag_reduction_own_percent"] for r in rows])
+                entry["drag_reduction_target_percent"] = _spread([r["drag_reduction_target_percent"] for r in rows])
+                entry["reduction_kept"] = _spread([r["reduction_kept"] for r in rows])
+            else:
+                entry["passed"] = sum(bool(r["passed"]) for r in rows)
+                entry["max_action_difference"] = float(max(r["max_action_difference"] for r in rows))
+                entry["drag_change_percent"] = _spread([r["drag_change_percent"] for r in rows])
+            out[name][policy] = entry
+    return out
+
+
+def _invariance_markdown(found: dict) -> list[str]:
+    if not found:
+        return []
+    lines = ["", "Invariance experiments (closed loops of 20 t*; spread over the training seeds and start phases or "
+             "permutations):", "", "| experiment | policy | checkpoints | checks passed | largest same-state action "
+             "difference | drag change % (transformed vs original) |", "|---|---|---|---|---|---|"]
+    for name, groups in found.items():
+        if name.startswith("layout_"):
+            continue
+        for policy, e in groups.items():
+            lines.append(f"| {name} | {policy.upper()} | {len(e['checkpoints'])} | {e['passed']} of {e['checks']} | "
+                         f"{e['max_action_difference']:.2g} | {_fmt(e['drag_change_percent'], 1, 3)} |")
+    layouts = [(n, g) for n, g in found.items() if n.startswith("layout_")]
+    if layouts:
+        lines += ["", "| zero-shot transfer to | policy | checkpoints | drag reduction % on its own layout | on the "
+                  "target layout | share of the reduction kept |", "|---|---|---|---|---|---|"]
+        for name, groups in layouts:
+            for policy, e in groups.items():
+                lines.append(f"| {name.split('_', 1)[1]} | {policy.upper()} | {len(e['checkpoints'])} | "
+                             f"{_fmt(e['drag_reduction_own_percent'])} | {_fmt(e['drag_reduction_target_percent'])} | "
+                             f"{_fmt(e['reduction_kept'])} |")
+    return lines
+
+
 def _fmt(s, scale=1.0, digits=2):
     if s is None:
         return "–"
@@ -222,7 +276,9 @@ def _fmt(s, scale=1.0, digits=2):
     return f"{s['mean'] * scale:.{digits}f} [{s['min'] * scale:.{digits}f}, {s['max'] * scale:.{digits}f}]"
 
 
-def markdown(summary: dict, runs: list[dict]) -> str:
+def markdown(summary: dict, runs: list[dict], found: dict | None = None) -> str:
+    """summary.md: the runs, the policies (``summary``, from :func:`summarise`), the invariance experiments
+    (``found``, from :func:`invariance`), the published results and the actuation's spectral peaks."""
     lines = ["# Training study", "", "Mean over seeds, [lowest, highest] seed in brackets.", "",
              "| run | iterations | final return (last 10) | late gain / total gain | plateaued | critic | "
              "critic's explained variance (last 5) | evaluated at iteration |", "|---|---|---|---|---|---|---|---|"]
@@ -251,6 +307,7 @@ def markdown(summary: dict, runs: list[dict]) -> str:
                              f"{_fmt(w['r_F'], 100, 1)}% | {_fmt(w['amp_cl'], 1, 3)} "
                              f"({_fmt(w['amp_cl_uncontrolled'], 1, 3)}) | {_fmt(w['mean_q'], 1, 4)} | "
                              f"{_fmt(w['amp_q'], 1, 4)} |")
+    lines += _invariance_markdown(found or {})
     lines += ["", "Published, on the same benchmark:", "", "| source | drag reduction | r_D |", "|---|---|---|"]
     lines += [f"| {source} | {drag} | {r_d} |" for source, drag, r_d in PUBLISHED]
     peaks = [(k, v) for k, v in summary.items() if "actuation_peak_st" in v]
@@ -280,12 +337,14 @@ def main(argv=None) -> dict:
     if not runs:
         sys.exit(f"{args.study}: no runs named <policy>_s<seed> with a progress.csv")
     summary = summarise(runs)
-    (args.study / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False))
-    (args.study / "summary.md").write_text(markdown(summary, runs))
+    found = invariance(args.study)
+    result = {"policies": summary, "invariance": found}
+    (args.study / "summary.json").write_text(json.dumps(result, indent=2, allow_nan=False))
+    (args.study / "summary.md").write_text(markdown(summary, runs, found))
     learning_curves(runs, args.study / "learning_curves.png")
     actuation_spectra(args.study, runs, args.study / "actuation_spectra.png")
-    print(json.dumps(summary))
-    return summary
+    print(json.dumps(result))
+    return result
 
 
 if __name__ == "__main__":

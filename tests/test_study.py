@@ -36,9 +36,18 @@ def test_the_study_script_runs_every_step_in_smoke_mode(tmp_path):
     done = subprocess.run(["bash", str(ROOT / "benchmarks" / "paper_study.sh"), "--smoke"], cwd=ROOT, env=env,
                           capture_output=True, text=True, timeout=900)
     assert done.returncode == 0, done.stderr[-3000:]
-    summary = json.loads((tmp_path / "summary.json").read_text())
+    result = json.loads((tmp_path / "summary.json").read_text())
+    summary = result["policies"]
     assert {k: v["seeds"] for k, v in summary.items()} == {"gcn": [0, 1, 2], "mlp": [0, 1], "egcn": [0]}
     assert all(v["iterations"] == [1] * len(v["seeds"]) for v in summary.values())
+    # every invariance experiment summarised, by policy, over the training seeds and start phases
+    assert set(result["invariance"]) == {"permute", "reflect", "rotate", "layout_wake9", "layout_ring",
+                                         "layout_random11"}
+    permuted = result["invariance"]["permute"]
+    assert len(permuted["gcn"]["checkpoints"]) == 3 and permuted["gcn"]["passed"] == permuted["gcn"]["checks"]
+    assert set(result["invariance"]["reflect"]) == {"gcn", "egcn", "mlp"}
+    assert result["invariance"]["reflect"]["egcn"]["passed"] == 1
+    assert "| zero-shot transfer to |" in (tmp_path / "summary.md").read_text()
     for name in ("permute", "reflect", "rotate", "layout_wake9", "layout_ring", "layout_random11"):
         assert (tmp_path / name / "invariance.json").exists(), name
     assert (tmp_path / "learning_curves.png").stat().st_size > 5000

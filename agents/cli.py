@@ -83,8 +83,11 @@ def _cmd_invariance(args) -> int:
         raise ValueError(f"invariance --transform: got {args.transform!r}; allowed: permute, reflect, rotate, "
                          "layout=SCENARIO")
     reports = []
+    iterations = {}  # the iteration each checkpoint was written at, in its rows
     for checkpoint in args.checkpoint:
-        actor, scenario, cfg = policy_from_checkpoint(load_checkpoint(checkpoint), device=args.device)
+        ckpt = load_checkpoint(checkpoint)
+        iterations[checkpoint] = int(ckpt["iteration"])
+        actor, scenario, cfg = policy_from_checkpoint(ckpt, device=args.device)
 
         def policy(obs, edge_index, actor=actor):
             return to_env_action(torch.sigmoid(actor(obs, edge_index)))
@@ -108,9 +111,10 @@ def _cmd_invariance(args) -> int:
             reports.append((f"{cfg.policy.upper()}, training seed {cfg.seed}", rep, checkpoint))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    rows = [{"policy": label, "checkpoint": str(ck), **rep.summary()} for label, rep, ck in reports]
+    rows = [{"policy": label, "checkpoint": str(ck), "iteration": iterations[ck], **rep.summary()}
+            for label, rep, ck in reports]
     (out / "invariance.json").write_text(json.dumps(rows, indent=2))
-    keys = [k for k in rows[0] if k not in ("permutation", "checkpoint")]
+    keys = [k for k in rows[0] if k not in ("permutation", "checkpoint", "iteration")]
     lines = ["| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
     for r in rows:
         lines.append("| " + " | ".join(f"{r[k]:.4g}" if isinstance(r[k], float) else str(r[k]) for k in keys) + " |")

@@ -231,7 +231,9 @@ def invariance(study: Path) -> dict:
             groups.setdefault(row["policy"].split(",")[0].split(" ")[0].lower(), []).append(row)
         out[name] = {}
         for policy, rows in groups.items():
-            entry = {"checkpoints": sorted({r["checkpoint"] for r in rows}), "checks": len(rows)}
+            entry = {"checkpoints": sorted({r["checkpoint"] for r in rows}), "checks": len(rows),
+                     # the checkpoints' iterations (rows written before the field existed have none)
+                     "iterations": sorted({r["iteration"] for r in rows if "iteration" in r})}
             if name.startswith("layout_"):
                 entry["drag_reduction_own_percent"] = _spread([r["drag_reduction_own_percent"] for r in rows])
                 entry["drag_reduction_target_percent"] = _spread([r["drag_reduction_target_percent"] for r in rows])

@@ -163,7 +163,7 @@ def test_invariance_cli_writes_table_and_figure(tmp_path):
     rows = json.loads(out.stdout.strip().splitlines()[-1])
     assert rows[0]["passed"] is True and rows[0]["transform"] == "permute"
     # rows name the policy by its training seed; the permutation's seed is a field of its own
-    assert rows[0]["policy"] == "GCN, training seed 0" and rows[0]["seed"] == 0
+    assert rows[0]["policy"] == "GCN, training seed 0" and rows[0]["seed"] == 0 and rows[0]["iteration"] == 1
     assert (tmp_path / "inv" / "invariance.png").stat().st_size > 5000
     assert "max_action_difference" in (tmp_path / "inv" / "invariance.md").read_text()
     # a policy trained on another grid than the scenarios' default takes that grid to the target scenario

@@ -287,7 +287,7 @@ def markdown(summary: dict, runs: list[dict], found: dict | None = None) -> str:
     for r in runs:
         p = r["plateau"]
         share = "–" if p["late_gain_share"] is None else f"{p['late_gain_share']:.1%}"
-        final = np.mean([h["charts/episodic_return"] for h in r["history"][-10:]])
+        final = _return_at(r["history"], p["iterations"])
         done = "yes" if p["plateaued"] else "no"
         lines.append(f"| {r['run']} | {p['iterations']} | {final:.2f} | {share} | {done} | {r['critic_head']} | "
                      f"{r['critic_explained_variance']:.2g} | {_evaluated(r)} |")

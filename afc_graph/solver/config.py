@@ -21,7 +21,7 @@ DEFAULT_BULK_VISCOSITY_RATIO = 10.0
 MAX_REFINEMENT_LEVELS = 3
 MIN_FINE_WAKE = 1.5
 #: Interpolated bounce-back schemes for the cylinder.
-INTERPOLATIONS = ("linear", "quadratic")
+INTERPOLATIONS = ("linear", "quadratic", "central", "unified")
 
 
 class ConfigError(ValueError):
@@ -74,8 +74,10 @@ class SolverConfig:
             compressed, so it damps sound (the acoustic modes of the channel that make the forces
             ring) and leaves the nearly incompressible flow alone (default
             ``DEFAULT_BULK_VISCOSITY_RATIO``; 1 reproduces plain TRT to the bit).
-        cylinder_interpolation: interpolated bounce-back on the cylinder, ``"linear"`` or
-            ``"quadratic"`` (Bouzidi, Firdaouss & Lallemand 2001; default ``"linear"``).
+        cylinder_interpolation: interpolated bounce-back on the cylinder: ``"linear"`` or
+            ``"quadratic"`` (Bouzidi, Firdaouss & Lallemand 2001), ``"central"`` (the central linear
+            interpolation of Ginzburg & d'Humieres 2003) or ``"unified"`` (Yu, Mei & Shyy 2003); default
+            ``"linear"`` (docs/refinement.md compares them).
         cylinder: False gives an empty channel (Poiseuille verification; no jets).
         refinement_ends: static grid refinement (docs/refinement.md): the streamwise end, in D from the
             inlet, of each refined level, finest first (default ``()``: one uniform grid). With ``k`` ends

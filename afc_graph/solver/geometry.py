@@ -17,10 +17,11 @@ inlet, cylinder, symmetry plane) is a *link* ``(d, node)``. Its new value is
 with post-collision populations ``f*`` gathered at three flat indices, a fixed
 moving-wall term ``b`` (the inlet profile) and a jet term ``k`` per unit jet
 flux ``Q_1``. Half-way bounce-back is ``a_1 = 1, a_2 = a_3 = 0``; the cylinder
-uses Bouzidi's linear (``a_3 = 0``) or quadratic interpolation
-(``SolverConfig.cylinder_interpolation``) with the exact link-circle
-intersection ``q``. Where the quadratic stencil would leave the fluid, the
-link falls back to the linear rule.
+uses an interpolation rule (``SolverConfig.cylinder_interpolation``: Bouzidi's
+linear, ``a_3 = 0``, or quadratic; the central linear rule of Ginzburg &
+d'Humieres; the unified rule of Yu, Mei & Shyy) with the exact link-circle
+intersection ``q``. Where a rule's stencil would leave the fluid, the link falls
+back to Bouzidi's linear rule.
 """
 
 from __future__ import annotations
@@ -234,7 +235,6 @@ def _build_links(geo: Geometry, jet_width_deg: float) -> Links:
     amp_per_q = math.pi / (2 * (2 * half_width) * 0.5) * cfg.lattice_velocity
     solid = geo.solid
     rows = {k: [] for k in _ROW_KEYS}
-    quadratic = cfg.cylinder_interpolation == "quadratic"
 
     def fluid(i, j):
         return 0 <= i < nx and 0 <= j < ny and not solid[i, j]
@@ -267,7 +267,7 @@ def _build_links(geo: Geometry, jet_width_deg: float) -> Links:
                 continue
             if inside_cylinder(si + 0.5, sj + 0.5):
                 q = _circle_fraction(px, py, cx, cy, xc, yc, r)
-                w1, (s2, w2), (s3, w3), scale = _interpolation(q, d, i, j, fluid, flat, quadratic)
+                w1, (s2, w2), (s3, w3), scale = _interpolation(q, d, i, j, fluid, flat, cfg.cylinder_interpolation)
                 wx, wy = px - q * cx, py - q * cy
                 theta = math.atan2(wy - yc, wx - xc)
                 jet, uj = 0, (0.0, 0.0)
@@ -315,8 +315,8 @@ def _append(rows, t, s1, w1, s2, w2, s3, w3, b, k, cyl, jet, uj):
         rows[key].append(v)
 
 
-def _interpolation(q, d, i, j, fluid, flat, quadratic):
-    """Bouzidi weights of the cylinder link ``(d, i, j)`` with wall fraction ``q``.
+def _interpolation(q, d, i, j, fluid, flat, rule):
+    """Interpolation weights of the cylinder link ``(d, i, j)`` with wall fraction ``q``.
 
     Returns ``w1`` (for the wall-ward population ``f*_{-d}`` at the node itself),
     ``(s2, w2)``, ``(s3, w3)`` and the moving-wall scale. With ``d`` pointing away
@@ -327,7 +327,13 @@ def _interpolation(q, d, i, j, fluid, flat, quadratic):
     cx, cy = C[d]
     n1, n2 = (i + cx, j + cy), (i + 2 * cx, j + 2 * cy)
     zero = (flat(d, i, j), 0.0)
-    if quadratic and fluid(*n1) and fluid(*n2):
+    if rule == "central" and fluid(*n1):  # Ginzburg & d'Humieres 2003, linear, one rule for every q
+        k = (1 - 2 * q) / (1 + 2 * q)
+        return 1.0, (flat(OPP[d], *n1), k), (flat(d, i, j), -k), 1 + k
+    if rule == "unified" and fluid(*n1):  # Yu, Mei & Shyy 2003
+        a = 1 / (1 + q)
+        return q * a, (flat(OPP[d], *n1), (1 - q) * a), (flat(d, i, j), q * a), a
+    if rule == "quadratic" and fluid(*n1) and fluid(*n2):
         if q < 0.5:
             return (q * (1 + 2 * q), (flat(OPP[d], *n1), 1 - 4 * q * q),
                     (flat(OPP[d], *n2), -q * (1 - 2 * q)), 1.0)

@@ -4,10 +4,12 @@ import numpy as np
 import pytest
 
 from afc_graph.solver import SolverConfig, build_geometry
+from afc_graph.solver.config import INTERPOLATIONS
+from afc_graph.solver.geometry import OPP, C, W, _interpolation
 
 
 @pytest.mark.parametrize("n, scheme", [(8, "linear"), (10, "linear"), (20, "linear"), (10, "quadratic"),
-                                       (20, "quadratic")])
+                                       (20, "quadratic"), (20, "central"), (20, "unified")])
 def test_cylinder_links_cut_the_circle_at_q_in_0_1(n, scheme):
     geo = build_geometry(SolverConfig(cells_per_diameter=n, cylinder_interpolation=scheme))
     links = geo.links
@@ -19,9 +21,28 @@ def test_cylinder_links_cut_the_circle_at_q_in_0_1(n, scheme):
     two_point = cyl & (links.weight3 == 0)
     if scheme == "linear":
         assert two_point.sum() == cyl.sum()
-    else:  # the quadratic rule degenerates to plain bounce-back only where the wall sits half-way (q = 1/2)
+    else:  # the three-point rules degenerate to plain bounce-back only where the wall sits half-way (q = 1/2)
         np.testing.assert_allclose(links.weight1[two_point], 1.0, atol=1e-12)
         assert two_point.sum() < 0.3 * cyl.sum()
+
+
+@pytest.mark.parametrize("scheme", INTERPOLATIONS)
+@pytest.mark.parametrize("d", [1, 5])
+def test_each_rule_reflects_a_uniform_flow_at_the_wall_velocity_exactly(scheme, d):
+    # A flow in equilibrium at the wall's own velocity is a solution of the wall problem for every q:
+    # the interpolation and its moving-wall term must reproduce the incoming population exactly.
+    u = np.array([0.013, -0.021])
+
+    def equilibrium(k):
+        cu = C[k] @ u
+        return W[k] * (1 + 3 * cu + 4.5 * cu * cu - 1.5 * u @ u)
+
+    for q in np.linspace(0.02, 0.98, 25):
+        w1, (s2, w2), (s3, w3), scale = _interpolation(q, d, 5, 5, lambda i, j: True,
+                                                       lambda k, i, j: k, scheme)
+        value = w1 * equilibrium(OPP[d]) + w2 * equilibrium(s2) + w3 * equilibrium(s3)
+        value += scale * 2 * W[d] * 3 * (C[d] @ u)
+        assert value == pytest.approx(equilibrium(d), abs=1e-15)
 
 
 def test_jets_have_zero_net_flux_and_unit_flux_each():

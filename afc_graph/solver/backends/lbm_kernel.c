@@ -110,40 +110,28 @@ static inline int64_t shift(int d, int64_t ny) {
     return cx[d] * ny + cy[d];
 }
 
-/* Pull + collide of every node of column x; columns 0, 1, nx-2, nx-1 clamp their reads
- * (their out-of-range pulls feed boundary nodes, which are rebuilt afterwards). */
+/* Pull + collide of every node of column x. Every pull is a fixed offset in the flow's (9, X, Y)
+ * block, so one vectorised loop serves every column: a pull from beyond the plane's edge (the first
+ * and last columns, the first and last rows) reads a population of the neighbouring plane, which is
+ * still inside the block. Those pulls feed only boundary nodes, which are rebuilt afterwards, and
+ * ghost-column populations, which the interfaces overwrite before they are read. */
 static void bulk_column(const Tables *t, const REAL *restrict f, REAL *restrict o, int64_t x) {
     const int64_t ny = t->ny, xy = t->nx * ny, base = x * ny;
     const REAL wp = t->omega_plus[x], wm = t->omega_minus[x], wb = t->omega_bulk[x];
-    if (x >= 2 && x < t->nx - 2) {
-        const REAL *restrict s0 = f + base, *restrict s1 = f + xy + base - shift(1, ny),
-                   *restrict s2 = f + 2 * xy + base - shift(2, ny), *restrict s3 = f + 3 * xy + base - shift(3, ny),
-                   *restrict s4 = f + 4 * xy + base - shift(4, ny), *restrict s5 = f + 5 * xy + base - shift(5, ny),
-                   *restrict s6 = f + 6 * xy + base - shift(6, ny), *restrict s7 = f + 7 * xy + base - shift(7, ny),
-                   *restrict s8 = f + 8 * xy + base - shift(8, ny);
-        REAL *restrict d0 = o + base, *restrict d1 = o + xy + base, *restrict d2 = o + 2 * xy + base,
-             *restrict d3 = o + 3 * xy + base, *restrict d4 = o + 4 * xy + base, *restrict d5 = o + 5 * xy + base,
-             *restrict d6 = o + 6 * xy + base, *restrict d7 = o + 7 * xy + base, *restrict d8 = o + 8 * xy + base;
-        VECTORIZE_SAFELY
-        for (int64_t y = 0; y < ny; ++y) {
-            const REAL p0 = s0[y], p1 = s1[y], p2 = s2[y], p3 = s3[y], p4 = s4[y], p5 = s5[y], p6 = s6[y],
-                       p7 = s7[y], p8 = s8[y];
-            COLLIDE(p0, p1, p2, p3, p4, p5, p6, p7, p8, wp, wm, wb,
-                    d0[y], d1[y], d2[y], d3[y], d4[y], d5[y], d6[y], d7[y], d8[y]);
-        }
-        return;
-    }
+    const REAL *restrict s0 = f + base, *restrict s1 = f + xy + base - shift(1, ny),
+               *restrict s2 = f + 2 * xy + base - shift(2, ny), *restrict s3 = f + 3 * xy + base - shift(3, ny),
+               *restrict s4 = f + 4 * xy + base - shift(4, ny), *restrict s5 = f + 5 * xy + base - shift(5, ny),
+               *restrict s6 = f + 6 * xy + base - shift(6, ny), *restrict s7 = f + 7 * xy + base - shift(7, ny),
+               *restrict s8 = f + 8 * xy + base - shift(8, ny);
+    REAL *restrict d0 = o + base, *restrict d1 = o + xy + base, *restrict d2 = o + 2 * xy + base,
+         *restrict d3 = o + 3 * xy + base, *restrict d4 = o + 4 * xy + base, *restrict d5 = o + 5 * xy + base,
+         *restrict d6 = o + 6 * xy + base, *restrict d7 = o + 7 * xy + base, *restrict d8 = o + 8 * xy + base;
+    VECTORIZE_SAFELY
     for (int64_t y = 0; y < ny; ++y) {
-        REAL p[9];
-        for (int d = 0; d < 9; ++d) {
-            int64_t src = base + y - shift(d, ny);
-            src = src < 0 ? 0 : (src >= xy ? xy - 1 : src);
-            p[d] = f[d * xy + src];
-        }
-        const int64_t n = base + y;
-        COLLIDE(p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8], wp, wm, wb,
-                o[n], o[xy + n], o[2 * xy + n], o[3 * xy + n], o[4 * xy + n], o[5 * xy + n], o[6 * xy + n],
-                o[7 * xy + n], o[8 * xy + n]);
+        const REAL p0 = s0[y], p1 = s1[y], p2 = s2[y], p3 = s3[y], p4 = s4[y], p5 = s5[y], p6 = s6[y],
+                   p7 = s7[y], p8 = s8[y];
+        COLLIDE(p0, p1, p2, p3, p4, p5, p6, p7, p8, wp, wm, wb,
+                d0[y], d1[y], d2[y], d3[y], d4[y], d5[y], d6[y], d7[y], d8[y]);
     }
 }
 

@@ -71,8 +71,9 @@ static const REAL W0 = (REAL)(4.0 / 9.0), W1 = (REAL)(1.0 / 9.0), W5 = (REAL)(1.
  * eps 4, -2, 1. */
 #define COLLIDE(p0, p1, p2, p3, p4, p5, p6, p7, p8, wp, wm, wb, o0, o1, o2, o3, o4, o5, o6, o7, o8) do { \
     const REAL rho_ = p0 + p1 + p2 + p3 + p4 + p5 + p6 + p7 + p8;                               \
-    const REAL ux_ = ((p1 + p5 + p8) - (p3 + p6 + p7)) / rho_;                                    \
-    const REAL uy_ = ((p2 + p5 + p6) - (p4 + p7 + p8)) / rho_;                                    \
+    const REAL inv_ = (REAL)1 / rho_; /* one division per node: the loop's slowest instruction */ \
+    const REAL ux_ = ((p1 + p5 + p8) - (p3 + p6 + p7)) * inv_;                                    \
+    const REAL uy_ = ((p2 + p5 + p6) - (p4 + p7 + p8)) * inv_;                                    \
     const REAL usq_ = (REAL)1.5 * (ux_ * ux_ + uy_ * uy_);                                        \
     const REAL hp_ = (REAL)0.5 * (wp), hm_ = (REAL)0.5 * (wm);                                    \
     const REAL r1_ = W1 * rho_, r5_ = W5 * rho_;                                                  \

@@ -65,13 +65,34 @@ def warn_if_inaccurate(config: SolverConfig, stacklevel: int = 3) -> None:
     _WARNED.add(key)
     errors = measured_errors(config)
     if errors is None:
-        warnings.warn(f"the accuracy of this solver configuration ({config.cells_per_diameter} cells/D, lattice "
-                      f"velocity {config.lattice_velocity:g}) has not been measured; "
+        warnings.warn(f"the accuracy of this solver configuration ({describe(config)}) has not been measured "
+                      f"(the nearest measured one differs in {', '.join(nearest_difference(config))}); "
                       "benchmarks/accuracy_cost.py measures it", AccuracyWarning, stacklevel=stacklevel)
         return
     bad = misses(errors)
     if bad:
         listed = ", ".join(f"{k} {100 * v:+.1f}%" for k, v in bad.items())
-        warnings.warn(f"this solver configuration ({config.cells_per_diameter} cells/D, lattice velocity "
-                      f"{config.lattice_velocity:g}) misses the accuracy bar (docs/validation.md): {listed}",
-                      AccuracyWarning, stacklevel=stacklevel)
+        warnings.warn(f"this solver configuration ({describe(config)}) misses the accuracy bar "
+                      f"(docs/validation.md): {listed}", AccuracyWarning, stacklevel=stacklevel)
+
+
+def describe(config: SolverConfig) -> str:
+    """The grid in a few words: its blocks' resolutions (and their ends) and the lattice velocity."""
+    ends = config.block_ends
+    cells = "/".join(str(config.cells_per_diameter // 2**k) for k in range(len(ends) + 1))
+    grid = f"{cells} cells/D" + (f", refined to x = {', '.join(f'{e:g}' for e in ends)} D" if ends else "")
+    return f"{grid}, lattice velocity {config.lattice_velocity:g}"
+
+
+def nearest_difference(config: SolverConfig) -> list[str]:
+    """The fields in which ``config`` differs from the measured configuration closest to it (fewest fields)."""
+    uniform = {"refinement_ends": []}  # to_dict leaves it out on a uniform grid
+    key, default = {**uniform, **config.to_dict()}, {**uniform, **SolverConfig().to_dict()}
+    best = None
+    for entry in _table():
+        measured = {**default, **entry["config"]}
+        fields = [f"{k}={key.get(k)!r} (measured: {measured.get(k)!r})" for k in dict.fromkeys([*key, *measured])
+                  if key.get(k) != measured.get(k)]
+        if best is None or len(fields) < len(best):
+            best = fields
+    return best or []

@@ -76,3 +76,15 @@ def test_the_frontier_keeps_the_configurations_nothing_beats_on_cost_and_error()
     cost = [0.01, 0.1, 0.05, 0.3, 0.2, 1.0]
     error = [10.0, 2.0, 3.0, 2.5, 1.5, 1.5]
     assert bench.pareto_front(cost, error) == [0, 2, 1, 4]
+
+
+def test_the_warnings_name_the_refined_grid_and_what_an_unmeasured_one_changes(monkeypatch):
+    monkeypatch.setattr(accuracy, "_WARNED", set())
+    refined = SolverConfig(cells_per_diameter=40, refinement_ends=(5.0, 10.0))
+    with pytest.warns(accuracy.AccuracyWarning, match=r"\(40/20/10 cells/D, refined to x = 5, 10 D, lattice velocity "
+                                                      r"0\.03\) misses the accuracy bar"):
+        accuracy.warn_if_inaccurate(refined)
+    centred = SolverConfig(cells_per_diameter=40, refinement_ends=(5.0, 10.0), cylinder_offset=0.0)
+    with pytest.warns(accuracy.AccuracyWarning, match=r"has not been measured \(the nearest measured one differs in "
+                                                      r"cylinder_offset=0\.0 \(measured: 0\.05\)\)"):
+        accuracy.warn_if_inaccurate(centred)

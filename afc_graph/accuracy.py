@@ -43,11 +43,17 @@ def _table() -> list[dict]:
     return json.loads(text)["configurations"]
 
 
+def _full(config: dict) -> dict:
+    """Every field of a configuration written with only its changes from the default (``refinement_ends``
+    included, which ``SolverConfig.to_dict`` leaves out on a uniform grid)."""
+    return {"refinement_ends": [], **SolverConfig().to_dict(), **config}
+
+
 def measured_errors(config: SolverConfig) -> dict | None:
     """Signed relative errors measured for exactly this configuration, or ``None`` if it was never measured."""
-    key = config.to_dict()
+    key = _full(config.to_dict())
     for entry in _table():
-        if {**SolverConfig().to_dict(), **entry["config"]} == key:
+        if _full(entry["config"]) == key:
             return dict(entry["errors"])
     return None
 
@@ -86,13 +92,11 @@ def describe(config: SolverConfig) -> str:
 
 def nearest_difference(config: SolverConfig) -> list[str]:
     """The fields in which ``config`` differs from the measured configuration closest to it (fewest fields)."""
-    uniform = {"refinement_ends": []}  # to_dict leaves it out on a uniform grid
-    key, default = {**uniform, **config.to_dict()}, {**uniform, **SolverConfig().to_dict()}
+    key = _full(config.to_dict())
     best = None
     for entry in _table():
-        measured = {**default, **entry["config"]}
-        fields = [f"{k}={key.get(k)!r} (measured: {measured.get(k)!r})" for k in dict.fromkeys([*key, *measured])
-                  if key.get(k) != measured.get(k)]
+        measured = _full(entry["config"])
+        fields = [f"{k}={key[k]!r} (measured: {measured[k]!r})" for k in key if key[k] != measured[k]]
         if best is None or len(fields) < len(best):
             best = fields
     return best or []

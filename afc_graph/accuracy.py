@@ -17,6 +17,7 @@ Example::
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import warnings
 from functools import lru_cache
@@ -44,9 +45,11 @@ def _table() -> list[dict]:
 
 
 def _full(config: dict) -> dict:
-    """Every field of a configuration written with only its changes from the default (``refinement_ends``
-    included, which ``SolverConfig.to_dict`` leaves out on a uniform grid)."""
-    return {"refinement_ends": [], **SolverConfig().to_dict(), **config}
+    """Every field of a configuration written with only its changes from the default (the fields that
+    ``SolverConfig.to_dict`` leaves out at their defaults included)."""
+    full = dataclasses.asdict(SolverConfig.from_dict(config))
+    full["refinement_ends"] = list(full["refinement_ends"])
+    return full
 
 
 def measured_errors(config: SolverConfig) -> dict | None:

@@ -61,14 +61,15 @@ LIMITS = {
 
 
 #: The fast grid preset: ``[flow]`` values of the RL scenarios before they moved to the refined grid
-#: (10 cells/D uniform at lattice velocity 0.05: about 25 times cheaper, and 8-11% off in drag; the env
-#: warns). Apply it with ``load_scenario(name, flow=FAST_GRID)``, ``make_env(..., flow=FAST_GRID)`` or
-#: the ``--fast-grid`` flag of ``afc-graph train`` and ``afc-graph bank``.
-FAST_GRID = {"cells_per_diameter": 10, "lattice_velocity": 0.05, "refinement_ends": []}
+#: (10 cells/D uniform at lattice velocity 0.05 with the standard equilibrium: about 25 times cheaper, and
+#: 8-11% off in drag; the env warns). Apply it with ``load_scenario(name, flow=FAST_GRID)``,
+#: ``make_env(..., flow=FAST_GRID)`` or the ``--fast-grid`` flag of ``afc-graph train`` and ``afc-graph bank``.
+FAST_GRID = {"cells_per_diameter": 10, "lattice_velocity": 0.05, "refinement_ends": [], "equilibrium": "compressible"}
 
 
 def grid_of(config) -> dict:
-    """The discretisation of a ``SolverConfig`` as ``[flow]`` overrides (the fields :data:`FAST_GRID` sets).
+    """The discretisation of a ``SolverConfig`` as ``[flow]`` overrides (the fields :data:`FAST_GRID` sets,
+    the equilibrium among them).
 
     Applied to another scenario, it puts that scenario's geometry on the same grid: what a policy trained
     on one scenario meets when it is moved to another (layout transfer, reflection on the centred case).
@@ -77,9 +78,9 @@ def grid_of(config) -> dict:
             for name, value in ((k, getattr(config, k)) for k in FAST_GRID)}
 
 #: Largest ``jets.max_strength`` (fraction of Q_ref) that ran stably, per (cells per diameter, lattice
-#: velocity; a refined grid counts as its finest block, 40:0.03:5,10 measured the same 0.15): constant and
-#: bang-bang jets from a developed flow for 20 t*
-#: (``benchmarks/jet_stability.py``; docs/reliability.md). The next strength tried diverged within 1.5 t*.
+#: velocity; a refined grid counts as its finest block, 40:0.03:5,10 measured the same 0.15 with either
+#: equilibrium): constant and bang-bang jets from a developed flow for 20 t*
+#: (``benchmarks/jet_stability.py``; docs/reliability.md). The next strength tried diverged within 1.7 t*.
 MAX_STABLE_JET_STRENGTH = {(10, 0.05): 0.25, (20, 0.03): 0.2, (40, 0.03): 0.15}
 
 

@@ -7,7 +7,7 @@ in range and, if not, when the first diverged. The scenario loader enforces the 
 measured here (``afc_graph.scenario.MAX_STABLE_JET_STRENGTH``).
 
     python benchmarks/jet_stability.py --configs 10:0.05 20:0.03 --strengths 0.067 0.1 0.2 0.3 0.5
-    python benchmarks/jet_stability.py --configs 40:0.03:5,10 --strengths 0.15 0.2
+    python benchmarks/jet_stability.py --configs 40:0.03:5,10 --strengths 0.15 0.2 --equilibrium incompressible
 """
 
 from __future__ import annotations
@@ -21,15 +21,17 @@ from afc_graph.solver import CylinderFlow, SimulationDiverged, SolverConfig
 from afc_graph.solver.bank import load_or_generate
 
 
-def run(n: int, u: float, strength: float, t_end: float, interval: float = 0.25, ends=()) -> dict:
-    config = SolverConfig(cells_per_diameter=n, lattice_velocity=u, refinement_ends=list(ends))
+def run(n: int, u: float, strength: float, t_end: float, interval: float = 0.25, ends=(),
+        equilibrium: str = "compressible") -> dict:
+    config = SolverConfig(cells_per_diameter=n, lattice_velocity=u, refinement_ends=list(ends), equilibrium=equilibrium)
     flow = CylinderFlow(config, compile=True)
     bank = load_or_generate(config, compile=True)
     state = bank.initial_state(flow, [0, 0])
     q = strength * flow.geometry.q_ref
     steps, actions = config.steps_for(interval), round(t_end / interval)
     row = {"bench": "jet_stability", "cells_per_diameter": n, "lattice_velocity": u, "max_strength": strength,
-           "t_end": t_end, "stable": True, **({"refinement_ends": list(ends)} if ends else {})}
+           "t_end": t_end, "stable": True, "equilibrium": equilibrium,
+           **({"refinement_ends": list(ends)} if ends else {})}
     try:
         for k in range(actions):
             command = torch.tensor([q, q if k % 2 == 0 else -q])
@@ -46,12 +48,13 @@ def main(argv=None) -> None:
                    help="CELLS_PER_D:LATTICE_VELOCITY[:REFINEMENT_ENDS], the ends comma-separated (40:0.03:5,10)")
     p.add_argument("--strengths", nargs="+", type=float, default=[0.067, 0.1, 0.2, 0.3, 0.5])
     p.add_argument("--t-end", type=float, default=20.0)
+    p.add_argument("--equilibrium", default="compressible", choices=["compressible", "incompressible"])
     args = p.parse_args(argv)
     for item in args.configs:
         n, u, *rest = item.split(":")
         ends = [float(e) for e in rest[0].split(",")] if rest else []
         for s in args.strengths:
-            print(json.dumps(run(int(n), float(u), s, args.t_end, ends=ends)), flush=True)
+            print(json.dumps(run(int(n), float(u), s, args.t_end, ends=ends, equilibrium=args.equilibrium)), flush=True)
 
 
 if __name__ == "__main__":

@@ -14,8 +14,12 @@ def test_the_rl_grids_are_measured_and_their_misses_are_named():
     assert errors is not None and set(accuracy.BAR) <= set(errors)
     missed = accuracy.misses(errors)
     assert "mean_cd" in missed and "jet_flux_error" not in missed  # 10 cells/D: drag about 8% high
-    # the scenarios' refined grid misses only the maximum lift, as the solver's uniform default does
-    assert set(accuracy.misses(accuracy.measured_errors(load_scenario("cylinder11").solver_config()))) == {"cl_max"}
+    # the scenarios' refined grid, with the incompressible equilibrium, meets the whole bar; with the standard
+    # one it misses only the maximum lift, as the solver's uniform default does
+    shipped = load_scenario("cylinder11").solver_config()
+    assert shipped.equilibrium == "incompressible" and accuracy.misses(accuracy.measured_errors(shipped)) == {}
+    standard = load_scenario("cylinder11", flow={"equilibrium": "compressible"}).solver_config()
+    assert set(accuracy.misses(accuracy.measured_errors(standard))) == {"cl_max"}
 
 
 def test_the_default_configuration_is_measured_with_its_lift_just_outside_the_bar():

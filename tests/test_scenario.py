@@ -168,3 +168,16 @@ def test_the_flow_table_is_the_solver_configuration_with_its_defaults():
     assert scenario_from_dict(sc.to_dict()).solver_config() == sc.solver_config()
     with pytest.raises(ScenarioError, match=r"\['jet_width_deg'\] belong in \[jets\]; allowed there"):
         load_scenario("cylinder11", flow={"jet_width_deg": 12.0})
+
+
+def test_a_policy_moved_to_another_layout_keeps_its_grid_and_equilibrium():
+    """Layout transfer and reflection load the target scenario on the trained policy's grid (``grid_of``): a
+    policy trained with the standard equilibrium meets the standard equilibrium there too."""
+    from afc_graph.scenario import grid_of
+
+    assert load_scenario("wake9").flow.equilibrium == "incompressible"  # what the scenarios ship
+    trained = load_scenario("cylinder11", flow={"equilibrium": "compressible"})
+    target = load_scenario("wake9", flow=grid_of(trained.flow))
+    assert target.flow.equilibrium == "compressible"
+    assert target.flow.refinement_ends == trained.flow.refinement_ends == (5.0, 10.0)
+

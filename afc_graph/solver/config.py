@@ -22,6 +22,8 @@ MAX_REFINEMENT_LEVELS = 3
 MIN_FINE_WAKE = 1.5
 #: Interpolated bounce-back schemes for the cylinder.
 INTERPOLATIONS = ("linear", "quadratic", "central", "unified")
+#: Equilibria of the collision (docs/solver.md, "Equilibrium").
+EQUILIBRIA = ("compressible", "incompressible")
 
 
 class ConfigError(ValueError):
@@ -78,6 +80,10 @@ class SolverConfig:
             ``"quadratic"`` (Bouzidi, Firdaouss & Lallemand 2001), ``"central"`` (the central linear
             interpolation of Ginzburg & d'Humieres 2003) or ``"unified"`` (Yu, Mei & Shyy 2003); default
             ``"linear"`` (docs/refinement.md compares them).
+        equilibrium: ``"compressible"`` (default): the standard equilibrium, ``rho`` times a polynomial in
+            the velocity ``u = j / rho``; ``"incompressible"``: He & Luo's (1997) equilibrium, linear in
+            ``rho`` with ``u = j`` (the reference density is 1), which removes the density's part in the
+            momentum flux, so that a steady flow no longer depends on the Mach number (docs/solver.md).
         cylinder: False gives an empty channel (Poiseuille verification; no jets).
         refinement_ends: static grid refinement (docs/refinement.md): the streamwise end, in D from the
             inlet, of each refined level, finest first (default ``()``: one uniform grid). With ``k`` ends
@@ -109,6 +115,7 @@ class SolverConfig:
     trt_max_tau_minus: float = 2.0
     bulk_viscosity_ratio: float = DEFAULT_BULK_VISCOSITY_RATIO
     cylinder_interpolation: str = "linear"
+    equilibrium: str = "compressible"
     perturbation: float = 0.1
     refinement_ends: tuple = ()
 
@@ -145,6 +152,8 @@ class SolverConfig:
                "bulk_viscosity_ratio", "a number in [0.1, 1000]", self.bulk_viscosity_ratio)
         _check(self.cylinder_interpolation in INTERPOLATIONS, "cylinder_interpolation",
                " or ".join(repr(k) for k in INTERPOLATIONS), self.cylinder_interpolation)
+        _check(self.equilibrium in EQUILIBRIA, "equilibrium", " or ".join(repr(k) for k in EQUILIBRIA),
+               self.equilibrium)
         _check(_real(self.perturbation) and 0.0 <= self.perturbation <= 0.5, "perturbation", "a number in [0, 0.5]",
                self.perturbation)
         self._check_refinement()
@@ -215,12 +224,15 @@ class SolverConfig:
         return max(1, round(duration / self.dt))
 
     def to_dict(self) -> dict:
-        """The fields as plain data (``refinement_ends`` as a list, left out on a uniform grid so that the
-        keys of uniform configurations, and the caches named by them, stay as they were)."""
+        """The fields as plain data (``refinement_ends`` as a list, left out on a uniform grid, and
+        ``equilibrium`` left out when compressible, so that the keys of the configurations that existed
+        before those fields, and the caches named by them, stay as they were)."""
         out = dataclasses.asdict(self)
         out["refinement_ends"] = list(self.refinement_ends)
         if not self.refinement_ends:
             del out["refinement_ends"]
+        if self.equilibrium == "compressible":
+            del out["equilibrium"]
         return out
 
     @classmethod

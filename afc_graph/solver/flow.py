@@ -154,6 +154,11 @@ class CylinderFlow:
         self.backend: str = self.stepper.name
 
     @property
+    def incompressible(self) -> bool:
+        """Whether the collision uses the incompressible equilibrium (velocity = momentum density)."""
+        return self.config.equilibrium == "incompressible"
+
+    @property
     def population_shape(self) -> tuple[int, ...]:
         """Shape of one flow's populations: ``(9, X, Y)`` (``(S,)`` on a refined grid, see :mod:`.refined`)."""
         return (9, self.nx, self.ny)
@@ -238,7 +243,7 @@ class CylinderFlow:
     def check(self, state: FlowState, forces: torch.Tensor | None = None) -> None:
         """Raise :class:`SimulationDiverged` if any flow is non-finite or out of range."""
         b = state.batch_size
-        rho, ux, uy = (m.reshape(b, -1) for m in moments(state.populations))
+        rho, ux, uy = (m.reshape(b, -1) for m in moments(state.populations, self.incompressible))
         speed = torch.sqrt(ux * ux + uy * uy)
         per_flow = {
             "density": (torch.amin(rho, dim=1), torch.amax(rho, dim=1), DENSITY_RANGE),
@@ -289,7 +294,7 @@ class CylinderFlow:
 
     def macroscopic(self, state: FlowState):
         """Pressure ``p = c_s^2 (rho - 1)`` in ``rho U_b^2`` units and velocity in ``U_b`` units, each ``(B, X, Y)``."""
-        rho, ux, uy = moments(state.populations)
+        rho, ux, uy = moments(state.populations, self.incompressible)
         u = self.config.lattice_velocity
         p = CS2 * (rho - 1.0) / u**2
         fluid = ~self._solid

@@ -138,7 +138,7 @@ class RefinedFlow(CylinderFlow):
         fields = []
         for lv, (f, blk) in enumerate(zip(self.block_populations(state), self.blocks)):
             f = f[:, :, int(blk.ghost_left):f.shape[2] - int(blk.ghost_right)]
-            rho, ux, uy = moments(f)
+            rho, ux, uy = moments(f, self.incompressible)
             p = CS2 * (rho - 1.0) / u**2
             if lv == 0:
                 fluid = ~self._solid[: f.shape[2]]

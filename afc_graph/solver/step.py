@@ -19,7 +19,7 @@ ENERGY = (-4.0, -1.0, -1.0, -1.0, -1.0, 2.0, 2.0, 2.0, 2.0)
 ENERGY_SQUARE = (4.0, -2.0, -2.0, -2.0, -2.0, 1.0, 1.0, 1.0, 1.0)
 
 
-def collide(f: torch.Tensor, omega_plus, omega_minus, omega_bulk) -> torch.Tensor:
+def collide(f: torch.Tensor, omega_plus, omega_minus, omega_bulk, incompressible: bool = False) -> torch.Tensor:
     """Collision of pre-collision populations ``f (B, 9, ...)``; rates broadcast against ``(B, 9, ...)``.
 
     TRT (two relaxation times: ``omega_plus`` for the even part of the non-equilibrium, which sets the
@@ -31,10 +31,11 @@ def collide(f: torch.Tensor, omega_plus, omega_minus, omega_bulk) -> torch.Tenso
     kinetic (non-hydrodynamic) moment; relaxing it with ``e`` keeps the
     scheme stable where ``omega_plus`` over-relaxes (relaxing ``e`` alone at a tenfold bulk viscosity
     diverged in an empty channel at 20 cells/D). With ``omega_bulk == omega_plus`` this is plain TRT,
-    to the bit. Both moment vectors have squared norm 36.
+    to the bit. Both moment vectors have squared norm 36. ``incompressible``: relax towards the
+    incompressible equilibrium (:func:`~afc_graph.solver.lattice.equilibrium`).
     """
-    rho, ux, uy = moments(f)
-    neq = f - equilibrium(rho, ux, uy)
+    rho, ux, uy = moments(f, incompressible)
+    neq = f - equilibrium(rho, ux, uy, incompressible)
     neq_opp = neq[:, _OPP]
     out = f - omega_plus * (0.5 * (neq + neq_opp)) - omega_minus * (0.5 * (neq - neq_opp))
     if omega_bulk is None:
@@ -82,7 +83,7 @@ def pull(t: StepTables, f: torch.Tensor) -> torch.Tensor:
 def outlet_values(t: StepTables, f: torch.Tensor) -> list[torch.Tensor]:
     """Incoming populations 3, 6, 7 of the outlet column: anti-bounce-back at rho = 1, each ``(B, No)``."""
     last = f.reshape(f.shape[0], 9, -1)[:, :, t.outlet_node]
-    _, uxo, uyo = moments(last)
+    _, uxo, uyo = moments(last, t.incompressible)
     usq = 1.5 * (uxo * uxo + uyo * uyo)
     out = []
     for d in (3, 6, 7):
@@ -106,13 +107,13 @@ def step_rebuilt(t: StepTables, f: torch.Tensor, q1: torch.Tensor):
     """
     b = f.shape[0]
     flat = f.reshape(b, -1)
-    new = collide(pull(t, f), *column_rates(t))
+    new = collide(pull(t, f), *column_rates(t), t.incompressible)
     local = flat[:, t.bsrc]
     g1, value = link_values(t, flat, q1)
     for slot, incoming in zip(t.outlet_slot, outlet_values(t, f)):
         local = local.index_copy(1, slot, incoming)
     local = local.index_copy(1, t.link_slot, value)  # links last: they win at the outlet corners
-    local = collide(local.reshape(b, 9, -1), *boundary_rates(t))
+    local = collide(local.reshape(b, 9, -1), *boundary_rates(t), t.incompressible)
     new_flat = new.reshape(b, -1)
     new_flat[:, t.bdest] = local.reshape(b, -1)
     new_flat[:, t.solid_dest] = t.solid_value  # solid nodes stay at rest
@@ -133,6 +134,6 @@ def step_eager(t: StepTables, f: torch.Tensor, q1: torch.Tensor):
     for dest, incoming in zip(t.outlet_dest, outlet_values(t, f)):
         into[:, dest] = incoming
     into[:, t.target] = value  # links last: they win at the outlet corners
-    new = collide(pulled, *column_rates(t))
+    new = collide(pulled, *column_rates(t), t.incompressible)
     new.reshape(b, -1)[:, t.solid_dest] = t.solid_value
     return new, force(t, g1, value, q1)

@@ -42,6 +42,7 @@ class StepTables:
     nx: int = _native("nodes streamwise", "n")
     ny: int = _native("nodes wall-normal", "n")
     jet_correct: int = _native("1: spread each jet's mass residual back over its links", "n")
+    incompressible: int = _native("1: the incompressible equilibrium (SolverConfig.equilibrium)", "n")
     omega_plus: torch.Tensor = _native("(X,) even-moment (shear) relaxation rate per column")
     omega_minus: torch.Tensor = _native("(X,) odd-moment relaxation rate per column")
     omega_bulk: torch.Tensor = _native("(X,) relaxation rate of the energy moment (bulk viscosity) per column")
@@ -133,6 +134,7 @@ def build_tables(geometry: Geometry, device, dtype) -> StepTables:
     solid_node = np.flatnonzero(g.solid.reshape(-1))
     return StepTables(
         nx=g.nx, ny=g.ny, jet_correct=int(g.config.jet_mass_correction and bool(masks.any())),
+        incompressible=int(g.config.equilibrium == "incompressible"),
         omega_plus=as_t(omega_plus), omega_minus=as_t(omega_minus), omega_bulk=as_t(omega_bulk),
         source1=index(links.source1), source2=index(links.source2), source3=index(links.source3),
         weight1=as_t(links.weight1), weight2=as_t(links.weight2), weight3=as_t(links.weight3),

@@ -5,7 +5,8 @@ from afc_graph.solver import CylinderFlow, FlowState, SolverConfig
 from afc_graph.solver.backends import native
 
 CASES = [dict(), dict(symmetric=True), dict(cylinder_interpolation="quadratic", cylinder_offset=0.0),
-         dict(jet_mass_correction=False, jet_time_constant=0.0), dict(bulk_viscosity_ratio=20.0)]
+         dict(jet_mass_correction=False, jet_time_constant=0.0), dict(bulk_viscosity_ratio=20.0),
+         dict(equilibrium="incompressible"), dict(equilibrium="incompressible", symmetric=True)]
 
 
 def _perturbed(flow, batch, seed=0):

@@ -139,7 +139,8 @@ def test_poiseuille_flow_crosses_the_interfaces_unchanged():
 
 
 @pytest.mark.parametrize("kw", [dict(refinement_ends=[4.0]), dict(refinement_ends=[3.5, 6.0]),
-                                dict(refinement_ends=[4.0], symmetric=True, height=4.0)])
+                                dict(refinement_ends=[4.0], symmetric=True, height=4.0),
+                                dict(refinement_ends=[4.0], equilibrium="incompressible")])
 def test_native_equals_the_torch_path_on_a_refined_grid(kw):
     """The kernel runs the whole refined step (blocks and interfaces, flow by flow); the torch path
     runs each block's step and the interfaces in torch: the same to round-off."""

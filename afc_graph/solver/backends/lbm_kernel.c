@@ -46,13 +46,13 @@
 #define AS_NAME(type, name) "," #type " " #name
 
 typedef struct {
-    int64_t nx, ny, jet_correct;
+    int64_t nx, ny, jet_correct, incompressible;
     TABLE_ARRAYS(AS_LENGTH)
     TABLE_ARRAYS(AS_POINTER)
     REAL *scratch; /* (L + 9 Nb) */
 } Tables;
 
-const char *CAT(lbm_layout, SUFFIX)(void) { return "nx,ny,jet_correct" TABLE_ARRAYS(AS_NAME); }
+const char *CAT(lbm_layout, SUFFIX)(void) { return "nx,ny,jet_correct,incompressible" TABLE_ARRAYS(AS_NAME); }
 
 /* The nine source and nine destination streams never overlap (f and o are different buffers). */
 #if defined(__clang__)
@@ -68,22 +68,23 @@ static const REAL W0 = (REAL)(4.0 / 9.0), W1 = (REAL)(1.0 / 9.0), W5 = (REAL)(1.
 /* Collision of the nine pulled populations p0..p8 (direction order of lattice.py): TRT with rates
  * wp (even) and wm (odd), the energy moment e and the energy-square moment eps relaxed at wb
  * instead of wp (step.py: collide). Moment weights: e -4 (rest), -1 (axes), 2 (diagonals);
- * eps 4, -2, 1. */
-#define COLLIDE(p0, p1, p2, p3, p4, p5, p6, p7, p8, wp, wm, wb, o0, o1, o2, o3, o4, o5, o6, o7, o8) do { \
+ * eps 4, -2, 1. INC: 1 for the incompressible equilibrium (u = j, only the mass term times rho),
+ * 0 for the compressible one (a constant in the loops, so each form compiles to its own code). */
+#define COLLIDE(INC, p0, p1, p2, p3, p4, p5, p6, p7, p8, wp, wm, wb, o0, o1, o2, o3, o4, o5, o6, o7, o8) do { \
     const REAL rho_ = p0 + p1 + p2 + p3 + p4 + p5 + p6 + p7 + p8;                               \
-    const REAL inv_ = (REAL)1 / rho_; /* one division per node: the loop's slowest instruction */ \
+    const REAL inv_ = (INC) ? (REAL)1 : (REAL)1 / rho_; /* the compressible loop's slowest instruction */ \
     const REAL ux_ = ((p1 + p5 + p8) - (p3 + p6 + p7)) * inv_;                                    \
     const REAL uy_ = ((p2 + p5 + p6) - (p4 + p7 + p8)) * inv_;                                    \
     const REAL usq_ = (REAL)1.5 * (ux_ * ux_ + uy_ * uy_);                                        \
     const REAL hp_ = (REAL)0.5 * (wp), hm_ = (REAL)0.5 * (wm);                                    \
     const REAL r1_ = W1 * rho_, r5_ = W5 * rho_;                                                  \
-    const REAL n0_ = p0 - W0 * rho_ * ((REAL)1 - usq_);                                           \
+    const REAL n0_ = (INC) ? p0 - W0 * (rho_ - usq_) : p0 - W0 * rho_ * ((REAL)1 - usq_);         \
     REAL axes_ = 0, diagonals_ = 0; /* sums of the non-equilibrium over the axis and diagonal directions */ \
     o0 = p0 - (wp) * n0_;                                                                         \
-    PAIR(p1, p3, ux_, r1_, o1, o3, axes_);                                                        \
-    PAIR(p2, p4, uy_, r1_, o2, o4, axes_);                                                        \
-    PAIR(p5, p7, ux_ + uy_, r5_, o5, o7, diagonals_);                                             \
-    PAIR(p6, p8, uy_ - ux_, r5_, o6, o8, diagonals_);                                             \
+    PAIR(INC, p1, p3, ux_, W1, r1_, o1, o3, axes_);                                               \
+    PAIR(INC, p2, p4, uy_, W1, r1_, o2, o4, axes_);                                               \
+    PAIR(INC, p5, p7, ux_ + uy_, W5, r5_, o5, o7, diagonals_);                                    \
+    PAIR(INC, p6, p8, uy_ - ux_, W5, r5_, o6, o8, diagonals_);                                    \
     const REAL rate_ = ((wb) - (wp)) / (REAL)36;                                                  \
     const REAL de_ = rate_ * ((REAL)-4 * n0_ - axes_ + (REAL)2 * diagonals_);                     \
     const REAL dq_ = rate_ * ((REAL)4 * n0_ - (REAL)2 * axes_ + diagonals_);                      \
@@ -93,10 +94,12 @@ static const REAL W0 = (REAL)(4.0 / 9.0), W1 = (REAL)(1.0 / 9.0), W5 = (REAL)(1.
     o5 -= dd_; o6 -= dd_; o7 -= dd_; o8 -= dd_;                                                   \
 } while (0)
 
-/* Directions i and opp(i) with c_i . u = cu and weight * rho = wr; adds their non-equilibrium to sum. */
-#define PAIR(pi, pj, cu, wr, oi, oj, sum) do {                                                    \
-    const REAL even_ = (wr) * ((REAL)1 + (REAL)4.5 * (cu) * (cu) - usq_);                         \
-    const REAL odd_ = (wr) * (REAL)3 * (cu);                                                      \
+/* Directions i and opp(i) with c_i . u = cu, weight w and weight * rho = wr; adds their
+ * non-equilibrium to sum. */
+#define PAIR(INC, pi, pj, cu, w, wr, oi, oj, sum) do {                                            \
+    const REAL even_ = (INC) ? (wr) + (w) * ((REAL)4.5 * (cu) * (cu) - usq_)                      \
+                             : (wr) * ((REAL)1 + (REAL)4.5 * (cu) * (cu) - usq_);                 \
+    const REAL odd_ = (INC) ? (w) * (REAL)3 * (cu) : (wr) * (REAL)3 * (cu);                       \
     const REAL ni_ = pi - (even_ + odd_), nj_ = pj - (even_ - odd_);                              \
     const REAL sym_ = hp_ * (ni_ + nj_), anti_ = hm_ * (ni_ - nj_);                               \
     sum += ni_ + nj_;                                                                             \
@@ -127,13 +130,20 @@ static void bulk_column(const Tables *t, const REAL *restrict f, REAL *restrict 
     REAL *restrict d0 = o + base, *restrict d1 = o + xy + base, *restrict d2 = o + 2 * xy + base,
          *restrict d3 = o + 3 * xy + base, *restrict d4 = o + 4 * xy + base, *restrict d5 = o + 5 * xy + base,
          *restrict d6 = o + 6 * xy + base, *restrict d7 = o + 7 * xy + base, *restrict d8 = o + 8 * xy + base;
-    VECTORIZE_SAFELY
-    for (int64_t y = 0; y < ny; ++y) {
-        const REAL p0 = s0[y], p1 = s1[y], p2 = s2[y], p3 = s3[y], p4 = s4[y], p5 = s5[y], p6 = s6[y],
-                   p7 = s7[y], p8 = s8[y];
-        COLLIDE(p0, p1, p2, p3, p4, p5, p6, p7, p8, wp, wm, wb,
-                d0[y], d1[y], d2[y], d3[y], d4[y], d5[y], d6[y], d7[y], d8[y]);
+#define COLUMN_LOOP(INC)                                                                          \
+    VECTORIZE_SAFELY                                                                              \
+    for (int64_t y = 0; y < ny; ++y) {                                                            \
+        const REAL p0 = s0[y], p1 = s1[y], p2 = s2[y], p3 = s3[y], p4 = s4[y], p5 = s5[y],       \
+                   p6 = s6[y], p7 = s7[y], p8 = s8[y];                                            \
+        COLLIDE(INC, p0, p1, p2, p3, p4, p5, p6, p7, p8, wp, wm, wb,                              \
+                d0[y], d1[y], d2[y], d3[y], d4[y], d5[y], d6[y], d7[y], d8[y]);                   \
     }
+    if (t->incompressible) {
+        COLUMN_LOOP(1)
+    } else {
+        COLUMN_LOOP(0)
+    }
+#undef COLUMN_LOOP
 }
 
 /* One step of one flow: post-collision f -> post-collision o; force (2) in lattice units. */
@@ -165,9 +175,10 @@ static void step_flow(const Tables *t, const REAL *restrict f, REAL *restrict o,
         const int64_t n = t->outlet_node[k];
         REAL p[9];
         for (int d = 0; d < 9; ++d) p[d] = f[d * xy + n];
-        const REAL rho = p[0] + p[1] + p[2] + p[3] + p[4] + p[5] + p[6] + p[7] + p[8];
-        const REAL ux = ((p[1] + p[5] + p[8]) - (p[3] + p[6] + p[7])) / rho;
-        const REAL uy = ((p[2] + p[5] + p[6]) - (p[4] + p[7] + p[8])) / rho;
+        /* the velocity is the momentum over the density, or over 1 with the incompressible equilibrium */
+        const REAL den = t->incompressible ? (REAL)1 : p[0] + p[1] + p[2] + p[3] + p[4] + p[5] + p[6] + p[7] + p[8];
+        const REAL ux = ((p[1] + p[5] + p[8]) - (p[3] + p[6] + p[7])) / den;
+        const REAL uy = ((p[2] + p[5] + p[6]) - (p[4] + p[7] + p[8])) / den;
         const REAL usq = (REAL)1.5 * (ux * ux + uy * uy);
         const REAL cu3 = -ux, cu6 = uy - ux, cu7 = -ux - uy;
         local[t->outlet_slot[k]] = -p[1] + 2 * W1 * ((REAL)1 + (REAL)4.5 * cu3 * cu3 - usq);
@@ -179,8 +190,9 @@ static void step_flow(const Tables *t, const REAL *restrict f, REAL *restrict o,
     for (int64_t k = 0; k < nb; ++k) {
         REAL *b = local + k;
         REAL r[9];
-        COLLIDE(b[0], b[nb], b[2 * nb], b[3 * nb], b[4 * nb], b[5 * nb], b[6 * nb], b[7 * nb], b[8 * nb],
-                t->b_omega_plus[k], t->b_omega_minus[k], t->b_omega_bulk[k], r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7], r[8]);
+        COLLIDE(t->incompressible, b[0], b[nb], b[2 * nb], b[3 * nb], b[4 * nb], b[5 * nb], b[6 * nb], b[7 * nb],
+                b[8 * nb], t->b_omega_plus[k], t->b_omega_minus[k], t->b_omega_bulk[k],
+                r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7], r[8]);
         for (int d = 0; d < 9; ++d) o[t->bdest[d * nb + k]] = r[d];
     }
     static const REAL rest[9] = {4.0 / 9.0, 1.0 / 9.0, 1.0 / 9.0, 1.0 / 9.0, 1.0 / 9.0,

@@ -41,7 +41,7 @@ echo "study in $STUDY" >&2
 run() {  # run POLICY SEED [SCENARIO]: train (resuming), then evaluate greedily
   local policy=$1 seed=$2 scenario=${3:-cylinder11} out="$STUDY/$1_s$2"
   $AFC train --scenario "$scenario" --policy "$policy" --seed "$seed" "${TRAIN[@]}" --out "$out" --resume --quiet \
-      > "$out.log"
+      >> "$out.log"  # appended: a resumed run keeps its earlier log
   $AFC evaluate --checkpoint "$out/checkpoint.pt" "${EVAL[@]}" --out "$out/eval" --quiet > /dev/null
 }
 
@@ -86,7 +86,7 @@ experiment() {  # experiment DIR CRITIC_HEAD KL [TRAIN FLAGS...]
   shift 3
   mkdir -p "$(dirname "$out")"
   $AFC train --fast-grid --policy gcn --seed 0 --critic-head "$head" --target-kl "$kl" "${KL_TRAIN[@]}" "$@" \
-      --out "$out" --resume --quiet > "$out.log"
+      --out "$out" --resume --quiet >> "$out.log"
   $AFC evaluate --checkpoint "$out/checkpoint.pt" "${KL_EVAL[@]}" --out "$out/eval" --quiet > /dev/null
 }
 for kl in 0.025 0.1; do

@@ -33,9 +33,13 @@ def test_the_plateau_criterion():
 def test_the_study_script_runs_every_step_in_smoke_mode(tmp_path):
     env = {**os.environ, "AFC": f"{sys.executable} -m agents.cli", "PYTHON": sys.executable, "STUDY": str(tmp_path),
            "JOBS": "2"}  # the runs two at a time, as on this machine's two cores
+    earlier = "a log line of an earlier session of this run\n"
+    (tmp_path / "gcn_s0.log").write_text(earlier)  # a resumed run appends to its log
     done = subprocess.run(["bash", str(ROOT / "benchmarks" / "paper_study.sh"), "--smoke"], cwd=ROOT, env=env,
                           capture_output=True, text=True, timeout=900)
     assert done.returncode == 0, done.stderr[-3000:]
+    log = (tmp_path / "gcn_s0.log").read_text()
+    assert log.startswith(earlier) and '"iteration": 1' in log[len(earlier):]
     result = json.loads((tmp_path / "summary.json").read_text())
     summary = result["policies"]
     assert {k: v["seeds"] for k, v in summary.items()} == {"gcn": [0, 1, 2], "mlp": [0, 1], "egcn": [0]}

@@ -189,7 +189,7 @@ class Trainer:
         if resume and self.ckpt_path.exists():
             ckpt = load_checkpoint(self.ckpt_path)
             saved = PPOConfig(**ckpt["ppo_config"])
-            differing = _differing_fields(saved, cfg)
+            differing = _differing_fields(saved, cfg, ckpt["scenario"])
             if differing:
                 listed = ", ".join(f"{k}: {a!r} in the checkpoint, {b!r} now" for k, (a, b) in differing.items())
                 raise ValueError(f"--resume: {self.ckpt_path} was made with another configuration ({listed}); "
@@ -490,10 +490,13 @@ def _check_run_directory(out: Path, resume: bool, overwrite: bool) -> None:
         shutil.rmtree(out / "tb", ignore_errors=True)
 
 
-def _differing_fields(saved: PPOConfig, given: PPOConfig) -> dict:
+def _differing_fields(saved: PPOConfig, given: PPOConfig, stored_scenario: dict | None = None) -> dict:
     """``{field: (saved, given)}`` for the fields a resumed run may not change.
 
     A scenario given as a path counts as the same when both spellings name the same file (``./s.toml``, ``s.toml``).
+    Overrides spelled differently count as the same when the scenario and overrides given now make exactly the
+    scenario stored in the checkpoint (``stored_scenario``), e.g. a preset that gained a field stating its
+    default.
     """
     out = {}
     for f in dataclasses.fields(PPOConfig):
@@ -502,8 +505,19 @@ def _differing_fields(saved: PPOConfig, given: PPOConfig) -> dict:
             continue
         if f.name == "scenario" and Path(a).is_file() and Path(b).is_file() and Path(a).resolve() == Path(b).resolve():
             continue
+        if f.name == "overrides" and stored_scenario is not None and _makes(given, stored_scenario):
+            continue
         out[f.name] = (a, b)
     return out
+
+
+def _makes(cfg: PPOConfig, stored_scenario: dict) -> bool:
+    """Whether ``cfg``'s scenario and overrides load to ``stored_scenario`` (a checkpoint's scenario)."""
+    try:
+        made = load_scenario(cfg.scenario, **cfg.scenario_overrides())
+    except (ValueError, OSError):
+        return False
+    return made.to_dict() == scenario_from_dict(stored_scenario).to_dict()
 
 
 def _tensorboard(out: Path, purge_step: int):

@@ -256,3 +256,22 @@ def test_train_set_overrides_scenario_fields_and_refines_the_fast_grid(tmp_path)
     assert trainer.env.reward_fn.decay == pytest.approx(np.exp(-dt / 0.25))
     done = _cli("train", "--set", "reward.lift_ema_tim=3", "--out", str(tmp_path / "x"), "--iterations", "1")
     assert done.returncode != 0 and "lift_ema_tim" in done.stderr and "allowed" in done.stderr
+
+
+def test_a_run_resumes_when_its_preset_gained_a_field_that_states_what_it_made():
+    """A checkpoint made with ``--fast-grid`` before the preset stated its equilibrium resumes with today's
+    ``--fast-grid`` (the same scenario), and a real change of the overrides is still refused."""
+    from afc_graph import load_scenario
+    from afc_graph.scenario import FAST_GRID
+    from agents.cli import scenario_overrides
+    from agents.ppo import PPOConfig, _differing_fields
+
+    earlier = {"flow": {"cells_per_diameter": 10, "lattice_velocity": 0.05, "refinement_ends": []}}
+    saved = PPOConfig(scenario="cylinder11", overrides=earlier)
+    stored = load_scenario("cylinder11", flow={**earlier["flow"], "equilibrium": "compressible"}).to_dict()
+    now = PPOConfig(scenario="cylinder11", overrides=scenario_overrides([], FAST_GRID))
+    assert "overrides" in _differing_fields(saved, now)  # spelled differently
+    assert _differing_fields(saved, now, stored) == {}  # but the same scenario
+    changed = PPOConfig(scenario="cylinder11",
+                        overrides=scenario_overrides([("flow.lattice_velocity", 0.04)], FAST_GRID))
+    assert set(_differing_fields(saved, changed, stored)) == {"overrides"}

@@ -19,6 +19,7 @@ import torch
 
 from afc_graph.solver import CylinderFlow, SimulationDiverged, SolverConfig
 from afc_graph.solver.bank import load_or_generate
+from afc_graph.solver.config import EQUILIBRIA
 
 
 def run(n: int, u: float, strength: float, t_end: float, interval: float = 0.25, ends=(),
@@ -48,7 +49,7 @@ def main(argv=None) -> None:
                    help="CELLS_PER_D:LATTICE_VELOCITY[:REFINEMENT_ENDS], the ends comma-separated (40:0.03:5,10)")
     p.add_argument("--strengths", nargs="+", type=float, default=[0.067, 0.1, 0.2, 0.3, 0.5])
     p.add_argument("--t-end", type=float, default=20.0)
-    p.add_argument("--equilibrium", default="compressible", choices=["compressible", "incompressible"])
+    p.add_argument("--equilibrium", default="compressible", choices=EQUILIBRIA)
     args = p.parse_args(argv)
     for item in args.configs:
         n, u, *rest = item.split(":")

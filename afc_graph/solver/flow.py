@@ -155,8 +155,9 @@ class CylinderFlow:
 
     @property
     def incompressible(self) -> bool:
-        """Whether the collision uses the incompressible equilibrium (velocity = momentum density)."""
-        return self.config.equilibrium == "incompressible"
+        """Whether the collision uses the incompressible equilibrium (velocity = momentum density; the
+        step tables' flag, which ``build_tables`` sets from ``config.equilibrium``)."""
+        return bool(self.tables.incompressible)
 
     @property
     def population_shape(self) -> tuple[int, ...]:

@@ -49,16 +49,24 @@ def _full(config: dict) -> dict:
     ``SolverConfig.to_dict`` leaves out at their defaults included)."""
     full = dataclasses.asdict(SolverConfig.from_dict(config))
     full["refinement_ends"] = list(full["refinement_ends"])
+    full["refinement_box"] = list(full["refinement_box"])
     return full
+
+
+def measured(config: SolverConfig) -> dict | None:
+    """The table's entry for exactly this configuration (``errors``, ``cd_ringing_rms``, ``cd_max``, cost), or
+    ``None`` if it was never measured."""
+    key = _full(config.to_dict())
+    for entry in _table():
+        if _full(entry["config"]) == key:
+            return dict(entry)
+    return None
 
 
 def measured_errors(config: SolverConfig) -> dict | None:
     """Signed relative errors measured for exactly this configuration, or ``None`` if it was never measured."""
-    key = _full(config.to_dict())
-    for entry in _table():
-        if _full(entry["config"]) == key:
-            return dict(entry["errors"])
-    return None
+    entry = measured(config)
+    return None if entry is None else dict(entry["errors"])
 
 
 def misses(errors: dict) -> dict:
@@ -90,6 +98,8 @@ def describe(config: SolverConfig) -> str:
     ends = config.block_ends
     cells = "/".join(str(config.cells_per_diameter // 2**k) for k in range(len(ends) + 1))
     grid = f"{cells} cells/D" + (f", refined to x = {', '.join(f'{e:g}' for e in ends)} D" if ends else "")
+    if config.box:
+        grid += f", the finest in a box from x = {config.box[0]:g} D, |y - H/2| <= {config.refinement_box[1]:g} D"
     return f"{grid}, lattice velocity {config.lattice_velocity:g}"
 
 

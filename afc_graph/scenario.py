@@ -64,7 +64,8 @@ LIMITS = {
 #: (10 cells/D uniform at lattice velocity 0.05 with the standard equilibrium: about 25 times cheaper, and
 #: 8-11% off in drag; the env warns). Apply it with ``load_scenario(name, flow=FAST_GRID)``,
 #: ``make_env(..., flow=FAST_GRID)`` or the ``--fast-grid`` flag of ``afc-graph train`` and ``afc-graph bank``.
-FAST_GRID = {"cells_per_diameter": 10, "lattice_velocity": 0.05, "refinement_ends": [], "equilibrium": "compressible"}
+FAST_GRID = {"cells_per_diameter": 10, "lattice_velocity": 0.05, "refinement_ends": [], "refinement_box": [],
+             "equilibrium": "compressible", "bulk_viscosity_ratio": 10.0}
 
 
 def grid_of(config) -> dict:

@@ -38,7 +38,7 @@ def _field_frame(env, shape):
     geo = env.flow.geometry
     nx, ny = shape
     length, height = nx / geo.n, ny / geo.n
-    xc, yc = np.array(geo.cylinder_centre) / geo.n
+    xc, yc = geo.cylinder_position
     return (length, height), ((np.arange(nx) + 0.5) / geo.n, (np.arange(ny) + 0.5) / geo.n), (xc, yc), geo.n
 
 

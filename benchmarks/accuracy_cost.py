@@ -65,7 +65,7 @@ def table(rows: list[dict], sources: list[str]) -> dict:
         config = validation.SolverConfig(**{**r["set"], "cells_per_diameter": r["cells_per_diameter"]}).to_dict()
         out.append({"name": r["name"], "config": {k: v for k, v in config.items() if v != defaults.get(k)},
                     "errors": validation.relative_errors(r["result"]), "cd_ringing_rms": r["cd_ringing_rms"],
-                    "cpu_s_per_env_tstar": r["cpu_s_per_env_tstar"]})
+                    "cd_max": r["cd_max"], "cpu_s_per_env_tstar": r["cpu_s_per_env_tstar"]})
     return {"source": "python benchmarks/accuracy_cost.py --results " + " ".join(sources), "configurations": out}
 
 

@@ -8,6 +8,8 @@ measured here (``afc_graph.scenario.MAX_STABLE_JET_STRENGTH``).
 
     python benchmarks/jet_stability.py --configs 10:0.05 20:0.03 --strengths 0.067 0.1 0.2 0.3 0.5
     python benchmarks/jet_stability.py --configs 40:0.03:5,10 --strengths 0.15 0.2 --equilibrium incompressible
+    python benchmarks/jet_stability.py --configs 40:0.03:5,10 --strengths 0.15 0.2 --equilibrium incompressible \
+        --set "refinement_box=[1.0,1.2]" bulk_viscosity_ratio=20
 """
 
 from __future__ import annotations
@@ -17,14 +19,16 @@ import json
 
 import torch
 
+from afc_graph.cli import parse_override
 from afc_graph.solver import CylinderFlow, SimulationDiverged, SolverConfig
 from afc_graph.solver.bank import load_or_generate
 from afc_graph.solver.config import EQUILIBRIA
 
 
 def run(n: int, u: float, strength: float, t_end: float, interval: float = 0.25, ends=(),
-        equilibrium: str = "compressible") -> dict:
-    config = SolverConfig(cells_per_diameter=n, lattice_velocity=u, refinement_ends=list(ends), equilibrium=equilibrium)
+        equilibrium: str = "compressible", overrides: dict | None = None) -> dict:
+    config = SolverConfig(cells_per_diameter=n, lattice_velocity=u, refinement_ends=list(ends), equilibrium=equilibrium,
+                          **(overrides or {}))
     flow = CylinderFlow(config, compile=True)
     bank = load_or_generate(config, compile=True)
     state = bank.initial_state(flow, [0, 0])
@@ -32,7 +36,7 @@ def run(n: int, u: float, strength: float, t_end: float, interval: float = 0.25,
     steps, actions = config.steps_for(interval), round(t_end / interval)
     row = {"bench": "jet_stability", "cells_per_diameter": n, "lattice_velocity": u, "max_strength": strength,
            "t_end": t_end, "stable": True, "equilibrium": equilibrium,
-           **({"refinement_ends": list(ends)} if ends else {})}
+           **({"refinement_ends": list(ends)} if ends else {}), **({"set": overrides} if overrides else {})}
     try:
         for k in range(actions):
             command = torch.tensor([q, q if k % 2 == 0 else -q])
@@ -50,12 +54,15 @@ def main(argv=None) -> None:
     p.add_argument("--strengths", nargs="+", type=float, default=[0.067, 0.1, 0.2, 0.3, 0.5])
     p.add_argument("--t-end", type=float, default=20.0)
     p.add_argument("--equilibrium", default="compressible", choices=EQUILIBRIA)
+    p.add_argument("--set", nargs="+", default=[], metavar="FIELD=VALUE", help="other SolverConfig fields")
     args = p.parse_args(argv)
+    overrides = dict(parse_override(item) for item in args.set)
     for item in args.configs:
         n, u, *rest = item.split(":")
         ends = [float(e) for e in rest[0].split(",")] if rest else []
         for s in args.strengths:
-            print(json.dumps(run(int(n), float(u), s, args.t_end, ends=ends, equilibrium=args.equilibrium)), flush=True)
+            print(json.dumps(run(int(n), float(u), s, args.t_end, ends=ends, equilibrium=args.equilibrium,
+                                 overrides=overrides)), flush=True)
 
 
 if __name__ == "__main__":

@@ -12,6 +12,17 @@ torch.set_num_threads(max(1, min(2, os.cpu_count() or 1)))
 TEST_BANK = {"warmup": 30.0, "stats_window": 10.0, "symmetric_time": 20.0}
 #: The env and training tests run on the fast grid (the scenarios' accurate grid costs 25 times more).
 FAST = FAST_GRID
+
+
+def perturbed(flow, batch: int, seed: int = 0, strength: float = 0.01):
+    """``batch`` copies of ``flow``'s start state with 0.1% seeded noise on every population and the jets at
+    ``strength``: a state on which every part of the step (and of a refined grid's coupling) shows."""
+    from afc_graph.solver import FlowState
+
+    state = flow.initial_state(batch)
+    g = torch.Generator().manual_seed(seed)
+    noise = 1 + 1e-3 * torch.randn(state.populations.shape, generator=g, dtype=torch.float64)
+    return FlowState(state.populations * noise.to(flow.dtype), state.jet_strength + strength, state.step)
 #: Integrations whose pins clash with the ``[test]`` extra; CI runs their tests in a venv of their own.
 OWN_VENV = {"benchmarl"}
 

@@ -14,11 +14,17 @@ def test_the_rl_grids_are_measured_and_their_misses_are_named():
     assert errors is not None and set(accuracy.BAR) <= set(errors)
     missed = accuracy.misses(errors)
     assert "mean_cd" in missed and "jet_flux_error" not in missed  # 10 cells/D: drag about 8% high
-    # the scenarios' refined grid, with the incompressible equilibrium, meets the whole bar; with the standard
-    # one it misses only the maximum lift, as the solver's uniform default does
+    # the scenarios' grid (a 40 cells/D box, the incompressible equilibrium, bulk viscosity 20) meets the whole
+    # bar, the ringing and C_D,max bounds included; the full-height strips with the standard equilibrium miss
+    # only the maximum lift, as the solver's uniform default does
     shipped = load_scenario("cylinder11").solver_config()
-    assert shipped.equilibrium == "incompressible" and accuracy.misses(accuracy.measured_errors(shipped)) == {}
-    standard = load_scenario("cylinder11", flow={"equilibrium": "compressible"}).solver_config()
+    assert shipped.box and shipped.equilibrium == "incompressible"
+    entry = accuracy.measured(shipped)
+    assert accuracy.misses(entry["errors"]) == {}
+    low, high = accuracy.RINGING_BAR["cd_max"]
+    assert entry["cd_ringing_rms"] <= accuracy.RINGING_BAR["cd_ringing_rms"] and low <= entry["cd_max"] <= high
+    strips = {"equilibrium": "compressible", "refinement_box": [], "bulk_viscosity_ratio": 10.0}
+    standard = load_scenario("cylinder11", flow=strips).solver_config()
     assert set(accuracy.misses(accuracy.measured_errors(standard))) == {"cl_max"}
 
 

@@ -20,7 +20,7 @@ def render_flow(env, index: int = 0, width_px: int = 960) -> np.ndarray:
                                                  env.state.step[index:index + 1]))
     speed = np.hypot(ux[0].cpu().numpy(), uy[0].cpu().numpy()).T
     length, height = speed.shape[1] / geo.n, speed.shape[0] / geo.n  # the field spans the channel
-    xc, yc = np.array(geo.cylinder_centre) / geo.n
+    xc, yc = geo.cylinder_position
     shown = min(length, xc + 9.0)
     fig = plt.figure(figsize=(width_px / 100, width_px / 100 * height / shown * 1.25), dpi=100)
     ax = fig.add_axes([0.0, 0.0, 1.0, 0.8])

@@ -74,7 +74,7 @@ class CylinderEnv:
             raise ValueError(f"CylinderEnv: graph has {self.probe_graph.num_nodes} nodes for "
                              f"{self.layout.num_probes} probes")
         geo = self.flow.geometry
-        centre = np.array(geo.cylinder_centre) / geo.n
+        centre = np.array(geo.cylinder_position)
         aligned = self.layout.flow_aligned()
         self.node_positions = torch.as_tensor(aligned, dtype=dtype, device=self.device)  # (N, 2)
         self.stencil = self.flow.probe_stencil(aligned + centre)

@@ -92,6 +92,11 @@ class SolverConfig:
             ``cells_per_diameter / 2^k``; each coarser block takes one step per two steps of its finer
             neighbour (acoustic scaling), and ``dt`` is the coarsest block's step. Levels whose block would
             not have whole rows across the channel are dropped (``block_ends``).
+        refinement_box: the finest block as a box instead of a full-height strip (docs/refinement.md):
+            ``[x_start, half_height]`` (D): it covers ``x_start <= x <= refinement_ends[0]`` and the band
+            within ``half_height`` of the channel centreline, inside the next block, which then starts at the
+            inlet and is coupled to the box across all four sides (default ``()``: the strip). The symmetric
+            half channel keeps the strip (its box would have to end on the symmetry plane).
         perturbation: amplitude, relative to ``U_b``, of the vortex-pair perturbation
             added to the initial Poiseuille flow behind the cylinder to trigger
             shedding quickly (default 0.1; 0 disables it).
@@ -118,6 +123,7 @@ class SolverConfig:
     equilibrium: str = "compressible"
     perturbation: float = 0.1
     refinement_ends: tuple = ()
+    refinement_box: tuple = ()
 
     def __post_init__(self) -> None:
         n = self.cells_per_diameter
@@ -157,6 +163,7 @@ class SolverConfig:
         _check(_real(self.perturbation) and 0.0 <= self.perturbation <= 0.5, "perturbation", "a number in [0, 0.5]",
                self.perturbation)
         self._check_refinement()
+        self._check_box()
         tau = 3.0 * self.viscosity_lattice + 0.5
         _check(tau > 0.5005, "lattice_velocity",
                f"a value giving relaxation time tau > 0.5005 (got tau = {tau:.5f}; raise it or the resolution)",
@@ -184,6 +191,27 @@ class SolverConfig:
             ok &= abs(cells - round(cells)) < 1e-9
         _check(ok, "refinement_ends", allowed, ends)
 
+    def _check_box(self) -> None:
+        box = self.refinement_box
+        if isinstance(box, list):
+            object.__setattr__(self, "refinement_box", box := tuple(box))
+        if box == ():
+            return
+        n1 = self.cells_per_diameter // 2  # the box's faces are faces of the next block's cells
+        margin = 2.0 / n1
+        allowed = (f"[] or [x_start, half_height] with {margin:g} <= x_start <= cylinder_x - 1, "
+                   f"half_height >= |cylinder_offset| + 1 and <= height / 2 - {margin:g}, both on cell faces of the "
+                   f"{n1} cells/D block (refinement_ends must be set)")
+        ok = (isinstance(box, tuple) and len(box) == 2 and all(_real(v) for v in box)
+              and bool(self.refinement_ends))
+        if ok:
+            x0, h = box
+            ok = margin <= x0 <= self.cylinder_x - 1.0 and abs(self.cylinder_offset) + 1.0 <= h
+            ok &= h <= self.height / 2 - margin
+            for v in (x0, self.height / 2 - h):
+                ok &= abs(v * n1 - round(v * n1)) < 1e-9
+        _check(ok, "refinement_box", allowed, box)
+
     @property
     def block_ends(self) -> tuple:
         """The refinement levels the grid uses: ``refinement_ends``, less the coarsest levels whose blocks would
@@ -198,6 +226,15 @@ class SolverConfig:
             if abs(rows - round(rows)) < 1e-9:
                 return ends[:k]
         return ends  # no level has whole rows: the coarsest rounds them, as a uniform grid does
+
+    @property
+    def box(self) -> tuple:
+        """The finest block's box ``(x_start, x_end, y_bottom, y_top)`` in D, or ``()`` where it is a strip
+        (no ``refinement_box``, a uniform grid, or the symmetric half channel)."""
+        if not self.refinement_box or not self.block_ends or self.symmetric:
+            return ()
+        x0, h = self.refinement_box
+        return (x0, self.block_ends[0], self.height / 2 - h, self.height / 2 + h)
 
     @property
     def levels(self) -> int:
@@ -224,15 +261,19 @@ class SolverConfig:
         return max(1, round(duration / self.dt))
 
     def to_dict(self) -> dict:
-        """The fields as plain data (``refinement_ends`` as a list, left out on a uniform grid, and
-        ``equilibrium`` left out when compressible, so that the keys of the configurations that existed
-        before those fields, and the caches named by them, stay as they were)."""
+        """The fields as plain data (``refinement_ends`` as a list, left out on a uniform grid,
+        ``refinement_box`` left out when empty and ``equilibrium`` left out when compressible, so that the
+        keys of the configurations that existed before those fields, and the caches named by them, stay as
+        they were)."""
         out = dataclasses.asdict(self)
         out["refinement_ends"] = list(self.refinement_ends)
         if not self.refinement_ends:
             del out["refinement_ends"]
         if self.equilibrium == "compressible":
             del out["equilibrium"]
+        out["refinement_box"] = list(self.refinement_box)
+        if not self.refinement_box:
+            del out["refinement_box"]
         return out
 
     @classmethod

@@ -329,7 +329,7 @@ def initial_populations(g: Geometry, perturb: bool) -> torch.Tensor:
     y = torch.arange(g.ny, dtype=torch.float64) + 0.5
     yy = y.expand(g.nx, g.ny)
     xx = x[:, None].expand(g.nx, g.ny)
-    ux = torch.as_tensor(g.inflow_velocity(yy.numpy()))
+    ux = torch.as_tensor(g.inflow_velocity(yy.numpy() + g.y_offset * g.n))  # heights above the wall
     uy = torch.zeros_like(ux)
     if perturb and config.perturbation > 0:
         x0, y0 = g.cylinder_centre[0] + g.n, g.cylinder_centre[1] + 0.25 * g.n  # lattice coordinates of g
@@ -362,15 +362,15 @@ class ProbeStencil:
     def build_on(g: Geometry, points, x_range) -> tuple[np.ndarray, np.ndarray]:
         """Flat node indices and weights ``(P, 4)`` on ``g`` for physical points inside ``x_range``."""
         pts = np.asarray(points, dtype=float).reshape(-1, 2)
-        height = g.ny / g.n
-        lx, ly = (pts[:, 0] - g.x_offset) * g.n - 0.5, pts[:, 1] * g.n - 0.5
-        bad = (pts[:, 0] <= x_range[0]) | (pts[:, 0] >= x_range[1]) | (pts[:, 1] <= 0) | (pts[:, 1] >= height)
+        bottom, top = g.y_offset, g.y_offset + g.ny / g.n
+        lx, ly = (pts[:, 0] - g.x_offset) * g.n - 0.5, (pts[:, 1] - g.y_offset) * g.n - 0.5
+        bad = (pts[:, 0] <= x_range[0]) | (pts[:, 0] >= x_range[1]) | (pts[:, 1] <= bottom) | (pts[:, 1] >= top)
         xc, yc = g.cylinder_centre
-        bad |= ((lx + 0.5 - xc) ** 2 + (pts[:, 1] * g.n - yc) ** 2 <= g.radius**2) & bool(g.solid.any())
+        bad |= ((lx + 0.5 - xc) ** 2 + (ly + 0.5 - yc) ** 2 <= g.radius**2) & bool(g.solid.any())
         if bad.any():
             k = int(np.flatnonzero(bad)[0])
             raise ValueError(f"probe {k} at {tuple(pts[k])} lies outside the fluid "
-                             f"(allowed: {x_range[0]:g} < x < {x_range[1]:g}, 0 < y < {height:g}, "
+                             f"(allowed: {x_range[0]:g} < x < {x_range[1]:g}, {bottom:g} < y < {top:g}, "
                              "outside the cylinder)")
         i0 = np.clip(np.floor(lx).astype(int), 0, g.nx - 2)
         j0 = np.clip(np.floor(ly).astype(int), 0, g.ny - 2)

@@ -59,16 +59,22 @@ class Links:
 
 @dataclass(frozen=True)
 class Block:
-    """One full-height block of a refined grid (see ``SolverConfig.refinement_ends``).
+    """One block of a refined grid (see ``SolverConfig.refinement_ends`` and ``refinement_box``).
 
     Attributes:
         start, end: streamwise extent of the block's own cells, D from the inlet.
         n: its cells per diameter.
+        rows: the channel's rows at its resolution (twice those of the next coarser block).
         ghost_left, ghost_right: whether the block has a ghost column beyond that side, filled from
             the neighbouring block before each step (:mod:`~afc_graph.solver.interface`) instead of
             an inlet or outlet condition.
-        rows: its nodes wall-normal (twice those of the next coarser block).
         cylinder: whether the block holds the cylinder (the finest block).
+        bottom, top: wall-normal extent of a box-shaped block's own cells (D); ``top = None``: the block
+            spans the channel between its walls. A box has a ghost row beyond its bottom and top and a
+            ghost column on either side (:mod:`~afc_graph.solver.box`).
+        hole: ``(x_start, x_end, y_bottom, y_top)`` of the box inside this block (``()``: none). Its cells
+            next to the box's edge are the ghost cells the box fills; the cells further in are idle (reset
+            to rest every step).
     """
 
     start: float
@@ -78,6 +84,20 @@ class Block:
     ghost_left: bool
     ghost_right: bool
     cylinder: bool
+    bottom: float = 0.0
+    top: float | None = None
+    hole: tuple = ()
+
+    @property
+    def is_box(self) -> bool:
+        return self.top is not None
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """Nodes ``(X, Y)`` of the block, ghost columns and rows included."""
+        nx = round((self.end - self.start) * self.n) + int(self.ghost_left) + int(self.ghost_right)
+        ny = round((self.top - self.bottom) * self.n) + 2 if self.is_box else self.rows
+        return nx, ny
 
 
 @dataclass(frozen=True)
@@ -101,6 +121,9 @@ class Geometry:
         block: the block of a refined grid this geometry discretises (``None``: the whole channel).
         x_offset: physical x of the left face of node column 0 (negative by one cell where a
             block has a left ghost column).
+        y_offset: physical y of the bottom face of node row 0 (0, or a box's bottom less one cell).
+        idle: ``(nx, ny)`` bool, the nodes under a finer box that are reset to rest every step
+            (``None``: none).
     """
 
     config: SolverConfig
@@ -117,15 +140,24 @@ class Geometry:
     jet_width_deg: float = 0.0
     block: Block | None = None
     x_offset: float = 0.0
+    y_offset: float = 0.0
+    idle: np.ndarray | None = None
 
     @property
     def mirror_symmetric(self) -> bool:
         """Whether reflecting about the channel centreline maps the lattice geometry onto itself."""
         return (not self.config.symmetric) and bool(np.array_equal(self.solid, self.solid[:, ::-1]))
 
+    @property
+    def cylinder_position(self) -> tuple[float, float]:
+        """The cylinder centre in physical coordinates (D from the inlet and from the lower wall); unlike
+        ``cylinder_centre``, the same on every block of a refined grid."""
+        xc, yc = self.cylinder_centre
+        return self.x_offset + xc / self.n, self.y_offset + yc / self.n
+
     def to_physical(self, i, j):
         """Physical coordinates of node indices."""
-        return self.x_offset + (np.asarray(i) + 0.5) / self.n, (np.asarray(j) + 0.5) / self.n
+        return self.x_offset + (np.asarray(i) + 0.5) / self.n, self.y_offset + (np.asarray(j) + 0.5) / self.n
 
     def inflow_velocity(self, y_lattice: np.ndarray) -> np.ndarray:
         """Parabolic inflow ``6 U y (H - y) / H^2`` in lattice units at lattice heights ``y``."""
@@ -138,21 +170,19 @@ def build_geometry(config: SolverConfig, block: Block | None = None) -> Geometry
     """The lattice geometry of ``config`` on a uniform grid, or of one ``block`` of a refined grid."""
     n = block.n if block else config.cells_per_diameter
     if block:
-        ghosts = int(block.ghost_left) + int(block.ghost_right)
-        nx = round((block.end - block.start) * n) + ghosts
+        nx, ny = block.shape
         x_offset = block.start - int(block.ghost_left) / n
+        y_offset = block.bottom - 1.0 / n if block.is_box else 0.0
+        rows = block.rows
     else:
-        nx, x_offset = round(config.length * n), 0.0
-    if block:
-        ny = block.rows
-    else:
-        ny = round(config.height * n / 2) if config.symmetric else round(config.height * n)
+        nx, x_offset, y_offset = round(config.length * n), 0.0, 0.0
+        rows = ny = round(config.height * n / 2) if config.symmetric else round(config.height * n)
     if config.symmetric:
         yc = float(ny)  # the symmetry plane y = ny cuts the cylinder in half
         height = 2 * ny / n
     else:
-        yc = _snap_half(ny / 2 - config.cylinder_offset * n)
-        height = ny / n
+        yc = _snap_half(rows / 2 - config.cylinder_offset * n) - y_offset * n
+        height = rows / n
     xc = _snap_half(config.cylinder_x * n) - x_offset * n
     radius = 0.5 * n
 
@@ -161,6 +191,11 @@ def build_geometry(config: SolverConfig, block: Block | None = None) -> Geometry
     has_cylinder = config.cylinder and (block is None or block.cylinder)
     if not has_cylinder:
         solid[:] = False
+    idle = None
+    if block and block.hole:  # the nodes more than one cell inside the box
+        x0, x1, y0, y1 = block.hole
+        px, py = x_offset + (ii + 0.5) / n, y_offset + (jj + 0.5) / n
+        idle = (px > x0 + 1.0 / n) & (px < x1 - 1.0 / n) & (py > y0 + 1.0 / n) & (py < y1 - 1.0 / n)
 
     xs = config.length - config.sponge_length
     xphys = x_offset + (np.arange(nx) + 0.5) / n
@@ -170,7 +205,7 @@ def build_geometry(config: SolverConfig, block: Block | None = None) -> Geometry
         sponge = np.zeros(nx)
 
     geo = Geometry(config, nx, ny, n, (xc, yc), radius, height, solid, None, 0.0, sponge,  # type: ignore[arg-type]
-                   block=block, x_offset=x_offset)
+                   block=block, x_offset=x_offset, y_offset=y_offset, idle=idle)
     q_ref = _reference_flux(geo)
     width = config.jet_width_deg
     links = _build_links(geo, width)
@@ -180,18 +215,32 @@ def build_geometry(config: SolverConfig, block: Block | None = None) -> Geometry
             raise ValueError(f"no cylinder links for the jets at {n} cells/D")
         width += 1.0
         links = _build_links(geo, width)
-    return Geometry(config, nx, ny, n, (xc, yc), radius, height, solid, links, q_ref, sponge, width, block, x_offset)
+    return Geometry(config, nx, ny, n, (xc, yc), radius, height, solid, links, q_ref, sponge, width, block, x_offset,
+                    y_offset, idle)
 
 
 def blocks(config: SolverConfig) -> list[Block]:
-    """The blocks of a refined grid, finest (upstream) first; one block without ghosts on a uniform grid."""
+    """The blocks of a refined grid, finest first; one block without ghosts on a uniform grid.
+
+    Full-height strips, finer upstream; with ``config.box``, the finest block is that box inside the
+    next block, which starts at the inlet.
+    """
     ends = tuple(config.block_ends)
     k = len(ends)
     coarse = config.coarsest_cells_per_diameter
     rows = round(config.height * coarse / 2) if config.symmetric else round(config.height * coarse)
-    edges = (0.0, *ends, config.length)
-    return [Block(edges[lv], edges[lv + 1], coarse * 2 ** (k - lv), rows * 2 ** (k - lv), lv > 0, lv < k, lv == 0)
-            for lv in range(k + 1)]
+    box = config.box
+    if not box:
+        edges = (0.0, *ends, config.length)
+        return [Block(edges[lv], edges[lv + 1], coarse * 2 ** (k - lv), rows * 2 ** (k - lv), lv > 0, lv < k, lv == 0)
+                for lv in range(k + 1)]
+    x0, x1, y0, y1 = box
+    edges = (0.0, *ends[1:], config.length)
+    out = [Block(x0, x1, coarse * 2**k, rows * 2**k, True, True, True, bottom=y0, top=y1)]
+    for lv in range(1, k + 1):
+        out.append(Block(edges[lv - 1], edges[lv], coarse * 2 ** (k - lv), rows * 2 ** (k - lv), lv > 1, lv < k, False,
+                         hole=box if lv == 1 else ()))
+    return out
 
 
 def population_shape(config: SolverConfig) -> tuple[int, ...]:
@@ -200,8 +249,7 @@ def population_shape(config: SolverConfig) -> tuple[int, ...]:
         n = config.cells_per_diameter
         return (9, round(config.length * n), round(config.height * n / 2) if config.symmetric
                 else round(config.height * n))
-    return (9 * sum((round((b.end - b.start) * b.n) + int(b.ghost_left) + int(b.ghost_right)) * b.rows
-                    for b in blocks(config)),)
+    return (9 * sum(b.shape[0] * b.shape[1] for b in blocks(config)),)
 
 
 def _snap_half(v: float) -> float:
@@ -211,7 +259,7 @@ def _snap_half(v: float) -> float:
 def _reference_flux(geo: Geometry) -> float:
     """Mass flux of the inflow profile across the cylinder's diameter, U_b D units."""
     h = geo.channel_height
-    yc = geo.cylinder_centre[1] / geo.n
+    yc = geo.cylinder_centre[1] / geo.n + geo.y_offset
     lo, hi = yc - 0.5, yc + 0.5
     prim = lambda y: 6.0 * (h * y**2 / 2 - y**3 / 3) / h**2  # noqa: E731
     return prim(hi) - prim(lo)
@@ -245,6 +293,7 @@ def _build_links(geo: Geometry, jet_width_deg: float) -> Links:
 
     has_cylinder = cfg.cylinder and (geo.block is None or geo.block.cylinder)
     inlet = geo.block is None or not geo.block.ghost_left
+    walls = geo.block is None or not geo.block.is_box  # a box has ghost rows instead
 
     def inside_cylinder(px, py):
         return has_cylinder and (px - xc) ** 2 + (py - yc) ** 2 < r * r
@@ -278,6 +327,8 @@ def _build_links(geo: Geometry, jet_width_deg: float) -> Links:
                         jet, uj = jet_index, (un * math.cos(theta), un * math.sin(theta))
                 k = scale * 2 * W[d] * 3 * (cx * uj[0] + cy * uj[1])
                 _append(rows, flat(d, i, j), flat(OPP[d], i, j), w1, s2, w2, s3, w3, 0.0, k, True, jet, uj)
+            elif not walls and not 0 <= sj < ny:
+                pass  # a box's ghost row: filled from the block around the box
             elif sj < 0 or (sj >= ny and not cfg.symmetric):
                 _append(rows, flat(d, i, j), flat(OPP[d], i, j), 1.0, 0, 0.0, 0, 0.0, 0.0, 0.0, False, 0, (0, 0))
             elif sj >= ny:  # symmetry plane: specular reflection

@@ -169,8 +169,8 @@ class Interface:
         fine[:, :, -1, :] = column
 
     # ------------------------------------------------------------------ fine to coarse
-    def leaving_fine(self, fine: torch.Tensor) -> torch.Tensor:
-        """What the fine block's last column sends in its next sub-step: that column ``(B, 9, Yf)``."""
+    def leaving_fine(self, fine: torch.Tensor, sub: int = 0) -> torch.Tensor:
+        """What the fine block's last column sends in its next sub-step (either): that column ``(B, 9, Yf)``."""
         return fine[:, :, -2, :].clone()
 
     def fill_coarse(self, coarse: torch.Tensor, sent: list[torch.Tensor]) -> None:

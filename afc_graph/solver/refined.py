@@ -1,4 +1,7 @@
-"""The cylinder flow on a statically refined grid: full-height blocks, each twice as fine as the next.
+"""The cylinder flow on a statically refined grid: blocks, each twice as fine as the next.
+
+The blocks are full-height strips, finer upstream, or (``SolverConfig.refinement_box``) the finest is a box
+around the cylinder inside the next (:mod:`~afc_graph.solver.box`).
 
 ``CylinderFlow(config)`` builds a :class:`RefinedFlow` when ``config.refinement_ends`` is set. It has
 the interface of :class:`~afc_graph.solver.flow.CylinderFlow`; what differs:
@@ -23,6 +26,7 @@ import numpy as np
 import torch
 
 from . import backends
+from .box import BoxInterface
 from .config import SolverConfig
 from .flow import CylinderFlow, FlowState, ProbeStencil, _check_compile, initial_populations
 from .geometry import Block, Geometry, blocks, build_geometry
@@ -37,7 +41,8 @@ class RefinedFlow(CylinderFlow):
     Attributes:
         blocks, geometries: the blocks and their geometries, finest first; ``geometry`` is the finest
             (it holds the cylinder and the jets).
-        interfaces: the couplings between neighbouring blocks.
+        interfaces: the couplings between neighbouring blocks (a :class:`~afc_graph.solver.box.BoxInterface`
+            between a box and the block around it).
     """
 
     def __init__(self, config: SolverConfig | None = None, device="cpu", dtype=torch.float32,
@@ -58,7 +63,8 @@ class RefinedFlow(CylinderFlow):
         fine_dt = config.lattice_velocity / g.n
         #: blend per step of the finest block (where the jets are)
         self._blend = 1.0 if tau_s == 0 else 1.0 - math.exp(-fine_dt / tau_s)
-        self.interfaces = [Interface(a, b, self.device, dtype) for a, b in zip(self.geometries, self.geometries[1:])]
+        self.interfaces = [(BoxInterface if b.block.hole else Interface)(a, b, self.device, dtype)
+                           for a, b in zip(self.geometries, self.geometries[1:])]
         self._block_steppers = [backends.create(compile, t, self.device, dtype) for t in self.block_tables]
         self.backend: str = self._block_steppers[0].name
         self._sizes = [geo.nx * geo.ny for geo in self.geometries]  # nodes per block
@@ -131,21 +137,36 @@ class RefinedFlow(CylinderFlow):
 
         Coarser blocks are interpolated bilinearly onto it, block by block (each coarse node covers
         ``2^l x 2^l`` fine nodes; nodes nearer a block's edge than the first coarse node take its value), so
-        that derived fields such as the vorticity show no staircase. Ghost columns are left out, so
-        ``X = config.length * cells_per_diameter``.
+        that derived fields such as the vorticity show no staircase; a box is written over the block that
+        holds it. Ghost columns and rows are left out, so ``X = config.length * cells_per_diameter``.
         """
-        u = self.config.lattice_velocity
-        fields = []
-        for lv, (f, blk) in enumerate(zip(self.block_populations(state), self.blocks)):
+        parts, fields = self.block_populations(state), []
+        boxed = self.blocks[0].is_box
+        for lv, (f, blk) in enumerate(zip(parts, self.blocks)):
+            if lv == 0 and boxed:
+                continue
             f = f[:, :, int(blk.ghost_left):f.shape[2] - int(blk.ghost_right)]
-            rho, ux, uy = moments(f, self.incompressible)
-            p = CS2 * (rho - 1.0) / u**2
-            if lv == 0:
-                fluid = ~self._solid[: f.shape[2]]
-                p, ux, uy = p * fluid, ux * fluid, uy * fluid
-            r = 2**lv
-            fields.append([_upsample(q, r) / (1 if k == 0 else u) for k, q in enumerate((p, ux, uy))])
-        return tuple(torch.cat([fl[k] for fl in fields], dim=1) for k in range(3))
+            fields.append(self._fields(f, lv))
+        full = [torch.cat([fl[k] for fl in fields], dim=1) for k in range(3)]
+        if boxed:
+            n, box = self.geometry.n, self.blocks[0]
+            i0, j0 = round(box.start * n), round(box.bottom * n)
+            inner = self._fields(parts[0][:, :, 1:-1, 1:-1], 0)
+            for k in range(3):
+                full[k][:, i0:i0 + inner[k].shape[1], j0:j0 + inner[k].shape[2]] = inner[k]
+        return tuple(full)
+
+    def _fields(self, f: torch.Tensor, lv: int) -> list[torch.Tensor]:
+        """Pressure and velocity (U_b units) of block ``lv``'s nodes ``f``, upsampled to the finest resolution."""
+        u = self.config.lattice_velocity
+        rho, ux, uy = moments(f, self.incompressible)
+        p = CS2 * (rho - 1.0) / u**2
+        if lv == 0:
+            g = self.geometry
+            inner = self._solid[int(g.block.is_box):, int(g.block.is_box):]
+            fluid = ~inner[: f.shape[2], : f.shape[3]]
+            p, ux, uy = p * fluid, ux * fluid, uy * fluid
+        return [_upsample(q, 2**lv) / (1 if k == 0 else u) for k, q in enumerate((p, ux, uy))]
 
     # ------------------------------------------------------------------ probes
     def probe_stencil(self, points) -> ProbeStencil:
@@ -153,12 +174,21 @@ class RefinedFlow(CylinderFlow):
         pts = np.asarray(points, dtype=float).reshape(-1, 2)
         index, weight = np.zeros((len(pts), 4), dtype=np.int64), np.zeros((len(pts), 4))
         for k, point in enumerate(pts):
-            lv = next((i for i, b in enumerate(self.blocks) if point[0] < b.end), len(self.blocks) - 1)
+            lv = self._block_of(point)
             sub = ProbeStencil.build_on(self.geometries[lv], point[None], (0.0, self.config.length))
             index[k] = sub[0][0] + self._offsets[lv]
             weight[k] = sub[1][0]
         as_t = lambda a, dt: torch.as_tensor(a, dtype=dt, device=self.device)  # noqa: E731
         return ProbeStencil(as_t(index, torch.long), as_t(weight, self.dtype))
+
+    def _block_of(self, point) -> int:
+        """The level of the block whose own cells hold ``point`` (the box first)."""
+        first = self.blocks[0]
+        if first.is_box:
+            if first.start < point[0] < first.end and first.bottom < point[1] < first.top:
+                return 0
+            return next((i for i, b in enumerate(self.blocks) if i > 0 and point[0] < b.end), len(self.blocks) - 1)
+        return next((i for i, b in enumerate(self.blocks) if point[0] < b.end), len(self.blocks) - 1)
 
     def probe_pressure(self, state: FlowState, stencil: ProbeStencil) -> torch.Tensor:
         rho = self._density(state)
@@ -201,7 +231,7 @@ class _Blocks(backends.Backend):
             sent = []
             for sub in range(2):
                 iface.fill_fine(parts[lv - 1], ghosts[sub], sub)
-                sent.append(iface.leaving_fine(parts[lv - 1]))
+                sent.append(iface.leaving_fine(parts[lv - 1], sub))
                 q = self._step(lv - 1, parts, q, command, blend, forces, strengths, idle)
             iface.fill_coarse(parts[lv], sent)
         stepper = flow._block_steppers[lv]

@@ -46,6 +46,8 @@ class StepTables:
     omega_plus: torch.Tensor = _native("(X,) even-moment (shear) relaxation rate per column")
     omega_minus: torch.Tensor = _native("(X,) odd-moment relaxation rate per column")
     omega_bulk: torch.Tensor = _native("(X,) relaxation rate of the energy moment (bulk viscosity) per column")
+    idle_lo: torch.Tensor = _native("(X,) first idle row per column (under a finer box; ny: none)", "index")
+    idle_hi: torch.Tensor = _native("(X,) end of the idle rows per column (the kernel skips [lo, hi))", "index")
     source1: torch.Tensor = _native("(L,) wall-ward population of each link", "index")
     source2: torch.Tensor = _native("(L,) second interpolation source", "index")
     source3: torch.Tensor = _native("(L,) third interpolation source (quadratic rule)", "index")
@@ -67,7 +69,7 @@ class StepTables:
     b_omega_bulk: torch.Tensor = _native("(Nb,) omega_bulk at the boundary nodes")
     outlet_node: torch.Tensor = _native("(No,) fluid nodes of the outlet column", "index")
     outlet_slot: torch.Tensor = _native("(3, No) slots of directions 3, 6, 7 in the boundary block", "index")
-    solid_node: torch.Tensor = _native("(Ns,) nodes inside the cylinder", "index")
+    solid_node: torch.Tensor = _native("(Ns,) nodes reset to rest: inside the cylinder, idle under a box", "index")
     separate_bulk: int = _torch_only("1: omega_bulk differs from omega_plus (else the torch step skips it)", "n")
     target: torch.Tensor = _torch_only("(L,) flat index each link writes", "index")
     jet_masks: torch.Tensor = _torch_only("(L, 2) membership of each link in the upper and lower jet")
@@ -131,11 +133,19 @@ def build_tables(geometry: Geometry, device, dtype) -> StepTables:
     for d, (cx, cy) in enumerate(VELOCITIES):  # upstream node; wraps only where a link or the outlet overrides
         src[d] = d * xy + ((i - cx) % g.nx) * ny + (j - cy) % ny
     out_pos = np.searchsorted(nodes, outlet_node)
-    solid_node = np.flatnonzero(g.solid.reshape(-1))
+    resting = g.solid if g.idle is None else g.solid | g.idle  # the cylinder's nodes and those under a finer box
+    solid_node = np.flatnonzero(resting.reshape(-1))
+    idle_lo, idle_hi = np.full(g.nx, g.ny), np.full(g.nx, g.ny)
+    if g.idle is not None:  # one run of rows per column (the box is a rectangle)
+        for x in np.flatnonzero(g.idle.any(1)):
+            rows = np.flatnonzero(g.idle[x])
+            idle_lo[x], idle_hi[x] = rows[0], rows[-1] + 1
+            assert rows.size == idle_hi[x] - idle_lo[x]
     return StepTables(
         nx=g.nx, ny=g.ny, jet_correct=int(g.config.jet_mass_correction and bool(masks.any())),
         incompressible=int(g.config.equilibrium == "incompressible"),
         omega_plus=as_t(omega_plus), omega_minus=as_t(omega_minus), omega_bulk=as_t(omega_bulk),
+        idle_lo=index(idle_lo), idle_hi=index(idle_hi),
         source1=index(links.source1), source2=index(links.source2), source3=index(links.source3),
         weight1=as_t(links.weight1), weight2=as_t(links.weight2), weight3=as_t(links.weight3),
         wall_term=as_t(links.wall_term), jet_term=as_t(links.jet_term), jet_id=index(links.jet_id),

@@ -268,7 +268,9 @@ def test_a_run_resumes_when_its_preset_gained_a_field_that_states_what_it_made()
 
     earlier = {"flow": {"cells_per_diameter": 10, "lattice_velocity": 0.05, "refinement_ends": []}}
     saved = PPOConfig(scenario="cylinder11", overrides=earlier)
-    stored = load_scenario("cylinder11", flow={**earlier["flow"], "equilibrium": "compressible"}).to_dict()
+    # what it made: the scenario file then had neither the box nor its bulk viscosity
+    made_then = {**earlier["flow"], "equilibrium": "compressible", "refinement_box": [], "bulk_viscosity_ratio": 10.0}
+    stored = load_scenario("cylinder11", flow=made_then).to_dict()
     now = PPOConfig(scenario="cylinder11", overrides=scenario_overrides([], FAST_GRID))
     assert "overrides" in _differing_fields(saved, now)  # spelled differently
     assert _differing_fields(saved, now, stored) == {}  # but the same scenario

@@ -5,6 +5,8 @@ import torch
 from afc_graph.solver import CylinderFlow, FlowState, SimulationDiverged, SolverConfig, step
 from afc_graph.solver.lattice import OPPOSITE, VELOCITIES, WEIGHTS, equilibrium, moments
 
+from ..conftest import perturbed
+
 
 def test_equilibrium_has_the_moments_it_was_built_from():
     g = torch.Generator().manual_seed(1)
@@ -65,16 +67,11 @@ def test_poiseuille_profile_in_empty_channel():
     np.testing.assert_allclose(flux[5:-5], h, rtol=2e-3)
 
 
-def _perturbed(flow, batch, seed=0):
-    state = flow.initial_state(batch)
-    g = torch.Generator().manual_seed(seed)
-    noise = 1 + 1e-3 * torch.randn(state.populations.shape, generator=g, dtype=torch.float64)
-    return FlowState(state.populations * noise.to(flow.dtype), state.jet_strength, state.step)
 
 
 def test_mirrored_state_with_opposite_jets_gives_mirrored_forces():
     flow = CylinderFlow(SolverConfig(cells_per_diameter=8, cylinder_offset=0.0), dtype=torch.float64)
-    state = _perturbed(flow, 1)
+    state = perturbed(flow, 1, strength=0.0)
     mirrored = flow.mirror(state)
     q = torch.tensor([0.05], dtype=torch.float64)
     _, rec = flow.advance(state, q, 60)
@@ -92,7 +89,7 @@ def test_mirror_refuses_an_asymmetric_geometry():
 
 def test_batch_equals_single_runs():
     flow = CylinderFlow(SolverConfig(cells_per_diameter=8), dtype=torch.float64)
-    batch = _perturbed(flow, 3)
+    batch = perturbed(flow, 3, strength=0.0)
     commands = torch.tensor([0.0, 0.08, -0.05], dtype=torch.float64)
     new, rec = flow.advance(batch, commands, 40)
     for b in range(3):
@@ -210,7 +207,7 @@ def test_one_pass_step_equals_textbook_collide_and_push(kw):
     """The pull-stream step with rebuilt boundary nodes is the textbook scheme (states are its post-collision ones)."""
     cfg = SolverConfig(cells_per_diameter=8, jet_time_constant=0.0, jet_mass_correction=False, **kw)
     flow = CylinderFlow(cfg, dtype=torch.float64)
-    pre = _perturbed(flow, 2).populations
+    pre = perturbed(flow, 2, strength=0.0).populations
     q = torch.tensor([0.04, -0.02], dtype=torch.float64)
     start = FlowState(step.collide(pre, *step.column_rates(flow.tables)), torch.zeros(2, dtype=torch.float64),
                       torch.zeros(2, dtype=torch.long))
@@ -228,7 +225,7 @@ def test_each_jet_injects_exactly_its_flux_and_the_plain_scheme_does_not(symmetr
     for corrected in (True, False):
         cfg = SolverConfig(cells_per_diameter=20, symmetric=symmetric, jet_mass_correction=corrected)
         flow = CylinderFlow(cfg, dtype=torch.float64)
-        state = flow.advance(_perturbed(flow, 2), torch.tensor([0.03, -0.02], dtype=torch.float64), 200)[0]
+        state = flow.advance(perturbed(flow, 2, strength=0.0), torch.tensor([0.03, -0.02], dtype=torch.float64), 200)[0]
         flux = flow.jet_mass_flux(state)  # (B, 2): upper, lower
         q = state.jet_strength
         # The half domain keeps only the lower jet (-Q); the upper one carries +Q.
@@ -242,7 +239,7 @@ def test_each_jet_injects_exactly_its_flux_and_the_plain_scheme_does_not(symmetr
 def test_rebuilt_boundary_form_equals_the_eager_form(symmetric):
     """The compiled step's form (bulk collision, boundary nodes rebuilt) and the eager form agree, uncompiled."""
     flow = CylinderFlow(SolverConfig(cells_per_diameter=8, symmetric=symmetric), dtype=torch.float64)
-    f = a = _perturbed(flow, 2).populations
+    f = a = perturbed(flow, 2, strength=0.0).populations
     q = torch.tensor([0.03, -0.05], dtype=torch.float64)
     for _ in range(30):
         f, force_rebuilt = step.step_rebuilt(flow.tables, f, q)

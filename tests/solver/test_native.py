@@ -4,16 +4,13 @@ import torch
 from afc_graph.solver import CylinderFlow, FlowState, SolverConfig
 from afc_graph.solver.backends import native
 
+from ..conftest import perturbed
+
 CASES = [dict(), dict(symmetric=True), dict(cylinder_interpolation="quadratic", cylinder_offset=0.0),
          dict(jet_mass_correction=False, jet_time_constant=0.0), dict(bulk_viscosity_ratio=20.0),
          dict(equilibrium="incompressible"), dict(equilibrium="incompressible", symmetric=True)]
 
 
-def _perturbed(flow, batch, seed=0):
-    state = flow.initial_state(batch)
-    g = torch.Generator().manual_seed(seed)
-    noise = 1 + 1e-3 * torch.randn(state.populations.shape, generator=g, dtype=torch.float64)
-    return FlowState(state.populations * noise.to(flow.dtype), state.jet_strength + 0.01, state.step)
 
 
 @pytest.mark.parametrize("kw", CASES)
@@ -23,7 +20,7 @@ def test_native_kernel_equals_the_eager_step_in_float64(kw):
     eager = CylinderFlow(cfg, dtype=torch.float64)
     fast = CylinderFlow(cfg, dtype=torch.float64, compile="native")
     assert fast.backend == "native"
-    state = _perturbed(eager, 3)
+    state = perturbed(eager, 3)
     before = state.populations.clone()
     command = torch.tensor([0.05, -0.03, 0.0], dtype=torch.float64)
     a, ra = eager.advance(state, command, 41)
@@ -39,7 +36,7 @@ def test_native_kernel_equals_the_eager_step_in_float64(kw):
 def test_native_kernel_in_float32_and_with_one_or_no_step():
     cfg = SolverConfig(cells_per_diameter=8)
     eager, fast = CylinderFlow(cfg), CylinderFlow(cfg, compile="native")
-    state = _perturbed(eager, 2)
+    state = perturbed(eager, 2)
     command = torch.tensor([0.04, -0.04])
     for n in (0, 1, 2, 25):
         a, ra = eager.advance(state, command, n)
@@ -84,7 +81,7 @@ def test_compile_argument_is_checked():
 def test_a_batch_split_over_threads_gives_the_same_result_as_one_thread():
     """Flows are independent: the split changes nothing, to the bit."""
     flow = CylinderFlow(SolverConfig(cells_per_diameter=8), compile="native")
-    state = _perturbed(flow, 5)
+    state = perturbed(flow, 5)
     command = torch.linspace(-0.05, 0.05, 5)
     one = flow.stepper.advance(state.populations, state.jet_strength, command, 12, flow._blend, threads=1)
     for threads in (2, 3, 5, 8):

@@ -10,15 +10,12 @@ from afc_graph.solver.interface import INTO_COARSE, INTO_FINE, Interface
 from afc_graph.solver.lattice import VELOCITIES, moments
 from afc_graph.solver.refined import RefinedFlow
 
+from ..conftest import perturbed
+
 #: A short channel, so that the refined cases run in seconds.
 SHORT = dict(length=10.0, sponge_length=1.0)
 
 
-def _perturbed(flow, batch, seed=0):
-    state = flow.initial_state(batch)
-    g = torch.Generator().manual_seed(seed)
-    noise = 1 + 1e-3 * torch.randn(state.populations.shape, generator=g, dtype=torch.float64)
-    return FlowState(state.populations * noise.to(flow.dtype), state.jet_strength + 0.01, state.step)
 
 
 def test_blocks_halve_the_resolution_and_double_the_time_step():
@@ -138,17 +135,22 @@ def test_poiseuille_flow_crosses_the_interfaces_unchanged():
     assert max(float(b.max()) for b in refined) < 0.03
 
 
+#: A 16 cells/D box over x in [1, 4] D, |y - 2| <= 1.25 D (tests/solver/test_box.py), in a channel of height 4.
+BOX = dict(refinement_ends=[4.0], refinement_box=[1.0, 1.25], height=4.0)
+
+
 @pytest.mark.parametrize("kw", [dict(refinement_ends=[4.0]), dict(refinement_ends=[3.5, 6.0]),
                                 dict(refinement_ends=[4.0], symmetric=True, height=4.0),
-                                dict(refinement_ends=[4.0], equilibrium="incompressible")])
+                                dict(refinement_ends=[4.0], equilibrium="incompressible"),
+                                BOX, {**BOX, "refinement_ends": [4.0, 7.0]}, {**BOX, "equilibrium": "incompressible"}])
 def test_native_equals_the_torch_path_on_a_refined_grid(kw):
     """The kernel runs the whole refined step (blocks and interfaces, flow by flow); the torch path
-    runs each block's step and the interfaces in torch: the same to round-off."""
+    runs each block's step and the interfaces in torch: the same to round-off (strips and a box)."""
     cfg = SolverConfig(cells_per_diameter=16, **kw, **SHORT)
     eager = CylinderFlow(cfg, dtype=torch.float64)
     fast = CylinderFlow(cfg, dtype=torch.float64, compile="native")
     assert fast.backend == "native" and eager.backend == "eager" and cfg.levels == 1 + len(kw["refinement_ends"])
-    state = _perturbed(eager, 2)
+    state = perturbed(eager, 2)
     before = state.populations.clone()
     command = torch.tensor([0.05, -0.03], dtype=torch.float64)
     a, ra = eager.advance(state, command, 40)
@@ -156,13 +158,14 @@ def test_native_equals_the_torch_path_on_a_refined_grid(kw):
     assert torch.equal(state.populations, before)
     assert float((a.populations - b.populations).abs().max()) < 1e-12
     torch.testing.assert_close(rb.drag, ra.drag, rtol=0, atol=1e-10)
+    torch.testing.assert_close(rb.lift, ra.lift, rtol=0, atol=1e-10)
     torch.testing.assert_close(rb.jet_strength, ra.jet_strength, rtol=0, atol=1e-15)
 
 
-def test_a_batch_equals_single_runs_and_chunks_equal_one_call():
-    flow = CylinderFlow(SolverConfig(cells_per_diameter=16, refinement_ends=[4.0], **SHORT), compile=True,
-                        dtype=torch.float64)
-    state = _perturbed(flow, 3)
+@pytest.mark.parametrize("kw", [dict(refinement_ends=[4.0]), BOX])
+def test_a_batch_equals_single_runs_and_chunks_equal_one_call(kw):
+    flow = CylinderFlow(SolverConfig(cells_per_diameter=16, **kw, **SHORT), compile=True, dtype=torch.float64)
+    state = perturbed(flow, 3)
     command = torch.tensor([0.04, 0.0, -0.02], dtype=torch.float64)
     together, rec = flow.advance(state, command, 10)
     for k in range(3):
@@ -175,11 +178,12 @@ def test_a_batch_equals_single_runs_and_chunks_equal_one_call():
     torch.testing.assert_close(rest.populations, together.populations, rtol=0, atol=1e-13)
 
 
-def test_mirror_symmetry_on_the_centred_refined_geometry():
-    flow = CylinderFlow(SolverConfig(cells_per_diameter=16, refinement_ends=[4.0], cylinder_offset=0.0, **SHORT),
-                        compile=True, dtype=torch.float64)
+@pytest.mark.parametrize("kw", [dict(refinement_ends=[4.0]), BOX])
+def test_mirror_symmetry_on_the_centred_refined_geometry(kw):
+    flow = CylinderFlow(SolverConfig(cells_per_diameter=16, cylinder_offset=0.0, **kw, **SHORT), compile=True,
+                        dtype=torch.float64)
     assert flow.geometry.mirror_symmetric
-    state = _perturbed(flow, 1)
+    state = perturbed(flow, 1)
     q = torch.tensor([0.05], dtype=torch.float64)
     a, ra = flow.advance(flow.mirror(state), -q, 15)
     b, rb = flow.advance(state, q, 15)

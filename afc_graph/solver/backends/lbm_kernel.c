@@ -27,6 +27,7 @@
  * lbm_layout() at load: a field added on one side only stops the kernel from loading. */
 #define TABLE_ARRAYS(X)                                                                              \
     X(REAL, omega_plus) X(REAL, omega_minus) X(REAL, omega_bulk)   /* (nx) per column */            \
+    X(int64_t, idle_lo) X(int64_t, idle_hi) /* (nx) per column: rows [lo, hi) idle under a box, not computed */ \
     X(int64_t, source1) X(int64_t, source2) X(int64_t, source3)    /* (L) interpolation sources */  \
     X(REAL, weight1) X(REAL, weight2) X(REAL, weight3)                                              \
     X(REAL, wall_term) X(REAL, jet_term)                                                            \
@@ -130,18 +131,22 @@ static void bulk_column(const Tables *t, const REAL *restrict f, REAL *restrict 
     REAL *restrict d0 = o + base, *restrict d1 = o + xy + base, *restrict d2 = o + 2 * xy + base,
          *restrict d3 = o + 3 * xy + base, *restrict d4 = o + 4 * xy + base, *restrict d5 = o + 5 * xy + base,
          *restrict d6 = o + 6 * xy + base, *restrict d7 = o + 7 * xy + base, *restrict d8 = o + 8 * xy + base;
-#define COLUMN_LOOP(INC)                                                                          \
+#define COLUMN_LOOP(INC, Y0, Y1)                                                                  \
     VECTORIZE_SAFELY                                                                              \
-    for (int64_t y = 0; y < ny; ++y) {                                                            \
+    for (int64_t y = (Y0); y < (Y1); ++y) {                                                       \
         const REAL p0 = s0[y], p1 = s1[y], p2 = s2[y], p3 = s3[y], p4 = s4[y], p5 = s5[y],       \
                    p6 = s6[y], p7 = s7[y], p8 = s8[y];                                            \
         COLLIDE(INC, p0, p1, p2, p3, p4, p5, p6, p7, p8, wp, wm, wb,                              \
                 d0[y], d1[y], d2[y], d3[y], d4[y], d5[y], d6[y], d7[y], d8[y]);                   \
     }
+    /* rows [lo, hi) are idle (under a finer box: reset to rest after the step, never read) */
+    const int64_t lo = t->idle_lo[x], hi = t->idle_hi[x];
     if (t->incompressible) {
-        COLUMN_LOOP(1)
+        COLUMN_LOOP(1, 0, lo)
+        COLUMN_LOOP(1, hi, ny)
     } else {
-        COLUMN_LOOP(0)
+        COLUMN_LOOP(0, 0, lo)
+        COLUMN_LOOP(0, hi, ny)
     }
 #undef COLUMN_LOOP
 }

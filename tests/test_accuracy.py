@@ -23,7 +23,8 @@ def test_the_rl_grids_are_measured_and_their_misses_are_named():
     assert accuracy.misses(entry["errors"]) == {}
     low, high = accuracy.RINGING_BAR["cd_max"]
     assert entry["cd_ringing_rms"] <= accuracy.RINGING_BAR["cd_ringing_rms"] and low <= entry["cd_max"] <= high
-    strips = {"equilibrium": "compressible", "refinement_box": [], "bulk_viscosity_ratio": 10.0}
+    strips = {"equilibrium": "compressible", "refinement_ends": [5.0, 10.0], "refinement_box": [],
+              "bulk_viscosity_ratio": 10.0}
     standard = load_scenario("cylinder11", flow=strips).solver_config()
     assert set(accuracy.misses(accuracy.measured_errors(standard))) == {"cl_max"}
 

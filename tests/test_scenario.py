@@ -164,7 +164,7 @@ def test_the_flow_table_is_the_solver_configuration_with_its_defaults():
                                "graph": {"connectivity": "edges", "edges": [[0, 1]]}})
     assert bare.solver_config() == SolverConfig()
     sc = load_scenario("cylinder11", flow={"bulk_viscosity_ratio": 1.0, "cylinder_interpolation": "quadratic"})
-    assert sc.solver_config().bulk_viscosity_ratio == 1.0 and sc.solver_config().refinement_ends == (5.0, 10.0)
+    assert sc.solver_config().bulk_viscosity_ratio == 1.0 and sc.solver_config().refinement_ends == (5.0, 8.0)
     assert scenario_from_dict(sc.to_dict()).solver_config() == sc.solver_config()
     with pytest.raises(ScenarioError, match=r"\['jet_width_deg'\] belong in \[jets\]; allowed there"):
         load_scenario("cylinder11", flow={"jet_width_deg": 12.0})
@@ -172,12 +172,17 @@ def test_the_flow_table_is_the_solver_configuration_with_its_defaults():
 
 def test_a_policy_moved_to_another_layout_keeps_its_grid_and_equilibrium():
     """Layout transfer and reflection load the target scenario on the trained policy's grid (``grid_of``): a
-    policy trained with the standard equilibrium meets the standard equilibrium there too."""
+    policy trained on the full-height strips with the standard equilibrium (the study's runs) meets them there
+    too, not the box, the incompressible equilibrium and the bulk viscosity the scenarios ship now."""
     from afc_graph.scenario import grid_of
 
-    assert load_scenario("wake9").flow.equilibrium == "incompressible"  # what the scenarios ship
-    trained = load_scenario("cylinder11", flow={"equilibrium": "compressible"})
+    shipped = load_scenario("wake9").flow
+    assert shipped.equilibrium == "incompressible" and shipped.box and shipped.bulk_viscosity_ratio == 20.0
+    strips = {"equilibrium": "compressible", "refinement_ends": [5.0, 10.0], "refinement_box": [],
+              "bulk_viscosity_ratio": 10.0}
+    trained = load_scenario("cylinder11", flow=strips)
     target = load_scenario("wake9", flow=grid_of(trained.flow))
-    assert target.flow.equilibrium == "compressible"
+    assert target.flow.equilibrium == "compressible" and not target.flow.box
     assert target.flow.refinement_ends == trained.flow.refinement_ends == (5.0, 10.0)
+    assert target.flow.bulk_viscosity_ratio == 10.0
 

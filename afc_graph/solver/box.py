@@ -84,8 +84,10 @@ class BoxInterface:
 
         ring = [(fx, fy) for fx in range(origin[0], origin[0] + fine.nx) for fy in range(origin[1], origin[1] + fine.ny)
                 if not inside(fx, fy)]
-        pulled = sorted({(d, fx - C[d][0], fy - C[d][1])
-                         for fx in range(2 * x0, 2 * x1) for fy in range(2 * y0, 2 * y1) for d in range(1, 9)
+        # the interior cells next to the ring: the only ones that pull from it or send into it
+        edge = [(fx, fy) for fx in range(2 * x0, 2 * x1) for fy in range(2 * y0, 2 * y1)
+                if fx in (2 * x0, 2 * x1 - 1) or fy in (2 * y0, 2 * y1 - 1)]
+        pulled = sorted({(d, fx - C[d][0], fy - C[d][1]) for fx, fy in edge for d in range(1, 9)
                          if not inside(fx - C[d][0], fy - C[d][1])})  # ghost populations the interior reads
         self._into = []  # per sub-step: (fine flat index, 3 taps, 3 weights)
         for sub in (0, 1):
@@ -100,19 +102,18 @@ class BoxInterface:
         #: docstring), by the box node they leave from in sub-step 1 (they are not gathered)
         self.passing: list[tuple[int, tuple[int, int]]] = []
         count = np.zeros(len(slots), dtype=int)
-        for fx in range(2 * x0, 2 * x1):
-            for fy in range(2 * y0, 2 * y1):
-                for d in range(1, 9):
-                    if inside(fx + C[d][0], fy + C[d][1]):
-                        continue  # stays in the box
-                    for sub in (0, 1):
-                        sx, sy = fx - sub * C[d][0], fy - sub * C[d][1]  # where it was when the coarse step began
-                        if not inside(sx, sy):  # it entered in sub-step 0: a diagonal that cuts a corner
-                            self.passing.append((d, (fx - origin[0], fy - origin[1])))
-                            continue
-                        k = slot_of[coarse_flat(d, sx // 2, sy // 2)]
-                        self._gather[sub].append((fine_flat(d, fx, fy), k))
-                        count[k] += 1
+        for fx, fy in edge:
+            for d in range(1, 9):
+                if inside(fx + C[d][0], fy + C[d][1]):
+                    continue  # stays in the box
+                for sub in (0, 1):
+                    sx, sy = fx - sub * C[d][0], fy - sub * C[d][1]  # where it was when the coarse step began
+                    if not inside(sx, sy):  # it entered in sub-step 0: a diagonal that cuts a corner
+                        self.passing.append((d, (fx - origin[0], fy - origin[1])))
+                        continue
+                    k = slot_of[coarse_flat(d, sx // 2, sy // 2)]
+                    self._gather[sub].append((fine_flat(d, fx, fy), k))
+                    count[k] += 1
         if not (count == 4).all():  # pragma: no cover - a property of the construction
             raise AssertionError("a coarse ghost population does not gather four fine ones")
         # refresh: every ring population from the reconstruction, every coarse ghost cell from its 2 x 2 fine cells
@@ -158,7 +159,7 @@ class BoxInterface:
         fine.view(fine.shape[0], -1)[:, self._into_t[sub][0]] = ghost
 
     # ------------------------------------------------------------------ fine to coarse
-    def leaving_fine(self, fine: torch.Tensor, sub: int = 0) -> torch.Tensor:
+    def leaving_fine(self, fine: torch.Tensor, sub: int) -> torch.Tensor:
         """The box's populations ``(B, G_s)`` that leave its interior in sub-step ``sub``."""
         return fine.reshape(fine.shape[0], -1)[:, self._gather_t[sub][0]]
 

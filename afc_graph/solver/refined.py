@@ -184,11 +184,10 @@ class RefinedFlow(CylinderFlow):
     def _block_of(self, point) -> int:
         """The level of the block whose own cells hold ``point`` (the box first)."""
         first = self.blocks[0]
-        if first.is_box:
-            if first.start < point[0] < first.end and first.bottom < point[1] < first.top:
-                return 0
-            return next((i for i, b in enumerate(self.blocks) if i > 0 and point[0] < b.end), len(self.blocks) - 1)
-        return next((i for i, b in enumerate(self.blocks) if point[0] < b.end), len(self.blocks) - 1)
+        if first.is_box and first.start < point[0] < first.end and first.bottom < point[1] < first.top:
+            return 0
+        strips = int(first.is_box)  # outside the box: the strips, by x
+        return next((i for i, b in enumerate(self.blocks) if i >= strips and point[0] < b.end), len(self.blocks) - 1)
 
     def probe_pressure(self, state: FlowState, stencil: ProbeStencil) -> torch.Tensor:
         rho = self._density(state)

@@ -169,10 +169,15 @@ class SolverConfig:
                f"a value giving relaxation time tau > 0.5005 (got tau = {tau:.5f}; raise it or the resolution)",
                self.lattice_velocity)
 
+    def _as_tuple(self, name: str):
+        """Field ``name``, stored as a tuple where it was given as a list (TOML and JSON give lists)."""
+        value = getattr(self, name)
+        if isinstance(value, list):
+            object.__setattr__(self, name, value := tuple(value))
+        return value
+
     def _check_refinement(self) -> None:
-        ends = self.refinement_ends
-        if isinstance(ends, list):
-            object.__setattr__(self, "refinement_ends", ends := tuple(ends))
+        ends = self._as_tuple("refinement_ends")
         allowed = (f"a list of at most {MAX_REFINEMENT_LEVELS} increasing positions (D from the inlet), the first "
                    f">= cylinder_x + {MIN_FINE_WAKE:g}, the last <= length - sponge_length - 1, each on a cell face of "
                    "the coarser block")
@@ -192,9 +197,7 @@ class SolverConfig:
         _check(ok, "refinement_ends", allowed, ends)
 
     def _check_box(self) -> None:
-        box = self.refinement_box
-        if isinstance(box, list):
-            object.__setattr__(self, "refinement_box", box := tuple(box))
+        box = self._as_tuple("refinement_box")
         if box == ():
             return
         n1 = self.cells_per_diameter // 2  # the box's faces are faces of the next block's cells
@@ -266,14 +269,12 @@ class SolverConfig:
         keys of the configurations that existed before those fields, and the caches named by them, stay as
         they were)."""
         out = dataclasses.asdict(self)
-        out["refinement_ends"] = list(self.refinement_ends)
-        if not self.refinement_ends:
-            del out["refinement_ends"]
+        for name in ("refinement_ends", "refinement_box"):
+            out[name] = list(out[name])
+            if not out[name]:
+                del out[name]
         if self.equilibrium == "compressible":
             del out["equilibrium"]
-        out["refinement_box"] = list(self.refinement_box)
-        if not self.refinement_box:
-            del out["refinement_box"]
         return out
 
     @classmethod

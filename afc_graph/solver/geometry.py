@@ -259,7 +259,7 @@ def _snap_half(v: float) -> float:
 def _reference_flux(geo: Geometry) -> float:
     """Mass flux of the inflow profile across the cylinder's diameter, U_b D units."""
     h = geo.channel_height
-    yc = geo.cylinder_centre[1] / geo.n + geo.y_offset
+    yc = geo.cylinder_position[1]
     lo, hi = yc - 0.5, yc + 0.5
     prim = lambda y: 6.0 * (h * y**2 / 2 - y**3 / 3) / h**2  # noqa: E731
     return prim(hi) - prim(lo)

@@ -33,7 +33,8 @@ def _cmd_train(args) -> int:
 
     cfg = PPOConfig(scenario=args.scenario, policy=args.policy, iterations=args.iterations, num_envs=args.envs,
                     seed=args.seed, t_end=args.t_end, cells_per_diameter=args.resolution, device=args.device,
-                    compile=args.compile, actor_lr=args.actor_lr, target_kl=args.target_kl,
+                    compile=args.compile, actor_lr=args.actor_lr, actor_lr_final=args.actor_lr_final,
+                    target_kl=args.target_kl,
                     critic_head=args.critic_head, workers=args.workers, ray_address=args.ray_address,
                     worker_timeout=args.worker_timeout,
                     overrides=scenario_overrides(args.set, FAST_GRID if args.fast_grid else None))
@@ -150,6 +151,8 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--fast-grid", action="store_true", help="train on the fast 10 cells/D grid (scenario.FAST_GRID) "
                    "instead of the scenario's accurate one")
     t.add_argument("--actor-lr", type=float, default=2e-4, help="initial actor learning rate (default 2e-4)")
+    t.add_argument("--actor-lr-final", type=float, default=1e-4, help="actor learning rate after the linear "
+                   "decay from --actor-lr over the first 100 iterations (default 1e-4)")
     t.add_argument("--target-kl", type=float, default=0.025,
                    help="stop the actor's epochs when a minibatch's approximate KL exceeds this (default 0.025)")
     t.add_argument("--set", nargs="+", type=parse_override, default=[], metavar="SECTION.FIELD=VALUE",

@@ -80,20 +80,27 @@ done
 #    one, with the published tanh critic as first run; (b) that critic saturates once the returns leave its
 #    range and then predicts a constant: the same two runs with the linear critic; (c) why the policies learn a
 #    steady bias: the reward's lift average (0.25 t*) lets a steady lift through, so average it over one
-#    shedding period instead
-experiment() {  # experiment DIR CRITIC_HEAD KL [TRAIN FLAGS...]
-  local out=$1 head=$2 kl=$3
-  shift 3
+#    shedding period instead; (d) why the GCN learns more slowly than the MLP: at the paper's learning rate a
+#    few of its minibatch steps overshoot the KL target, so the GCN at that rate and at a quarter of it, and
+#    the MLP at that rate, 3 seeds each
+experiment() {  # experiment DIR POLICY SEED CRITIC_HEAD KL [TRAIN FLAGS...]
+  local out=$1 policy=$2 seed=$3 head=$4 kl=$5
+  shift 5
   mkdir -p "$(dirname "$out")"
-  $AFC train --fast-grid --policy gcn --seed 0 --critic-head "$head" --target-kl "$kl" "${KL_TRAIN[@]}" "$@" \
+  $AFC train --fast-grid --policy "$policy" --seed "$seed" --critic-head "$head" --target-kl "$kl" "${KL_TRAIN[@]}" "$@" \
       --out "$out" --resume --quiet >> "$out.log"
   $AFC evaluate --checkpoint "$out/checkpoint.pt" "${KL_EVAL[@]}" --out "$out/eval" --quiet > /dev/null
 }
 for kl in 0.025 0.1; do
-  experiment "$STUDY/kl_target/kl$kl" tanh "$kl"
-  experiment "$STUDY/critic/linear_kl$kl" linear "$kl"
+  experiment "$STUDY/kl_target/kl$kl" gcn 0 tanh "$kl"
+  experiment "$STUDY/critic/linear_kl$kl" gcn 0 linear "$kl"
 done
-experiment "$STUDY/reward/lift_period" linear 0.025 --set reward.lift_ema_time=3.3
+experiment "$STUDY/reward/lift_period" gcn 0 linear 0.025 --set reward.lift_ema_time=3.3
+for seed in 0 1 2; do
+  experiment "$STUDY/actor_lr/gcn_lr2e-4_s$seed" gcn "$seed" linear 0.025
+  experiment "$STUDY/actor_lr/gcn_lr5e-5_s$seed" gcn "$seed" linear 0.025 --actor-lr 5e-5 --actor-lr-final 2.5e-5
+  experiment "$STUDY/actor_lr/mlp_lr2e-4_s$seed" mlp "$seed" linear 0.025
+done
 
 # 4. the summary: summary.md, summary.json, learning_curves.png
 $PYTHON benchmarks/study_summary.py "$STUDY"

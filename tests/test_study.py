@@ -63,12 +63,25 @@ def test_the_study_script_runs_every_step_in_smoke_mode(tmp_path):
             assert (run / "eval" / "evaluation.json").exists()
     reward = json.loads((tmp_path / "reward" / "lift_period" / "config.json").read_text())["scenario"]["reward"]
     assert reward["lift_ema_time"] == 3.3 and (tmp_path / "reward" / "lift_period" / "eval").is_dir()
+    slow_lr = json.loads((tmp_path / "actor_lr" / "gcn_lr5e-5_s2" / "config.json").read_text())["ppo"]
+    assert (slow_lr["policy"], slow_lr["actor_lr"], slow_lr["actor_lr_final"]) == ("gcn", 5e-5, 2.5e-5)
+    reference = json.loads((tmp_path / "actor_lr" / "mlp_lr2e-4_s1" / "config.json").read_text())["ppo"]
+    assert (reference["policy"], reference["seed"], reference["actor_lr"]) == ("mlp", 1, 2e-4)
+    assert (tmp_path / "actor_lr" / "mlp_lr2e-4_s1" / "eval" / "evaluation.json").exists()
     compared = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "compare_runs.py"), f"a={tmp_path / 'gcn_s0'}",
                                f"b={tmp_path / 'critic' / 'linear_kl0.1'}", "--out", str(tmp_path / "c.png")],
                               capture_output=True, text=True, timeout=120)
     rows = [json.loads(line) for line in compared.stdout.splitlines()]
     assert [(r["run"], r["iterations"]) for r in rows] == [("a", 1), ("b", 1)], compared.stderr[-2000:]
     assert (tmp_path / "c.png").stat().st_size > 5000
+    lr = tmp_path / "actor_lr"
+    grouped = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "compare_runs.py"),
+                              *(f"gcn={lr / f'gcn_lr2e-4_s{seed}'}" for seed in range(3)),
+                              f"mlp={lr / 'mlp_lr2e-4_s0'}"],
+                             capture_output=True, text=True, timeout=120)
+    gcn, mlp = (json.loads(line) for line in grouped.stdout.splitlines())
+    assert (gcn["run"], gcn["seeds"], mlp["seeds"]) == ("gcn", 3, 1), grouped.stderr[-2000:]
+    assert gcn["return_last5"]["min"] <= gcn["return_last5"]["mean"] <= gcn["return_last5"]["max"]
     for run in ("gcn_s0", "mlp_s0", "egcn_s0"):
         assert json.loads((tmp_path / run / "config.json").read_text())["ppo"]["critic_head"] == "linear"
     assert "| gcn_s2 | 1 |" in (tmp_path / "summary.md").read_text()
@@ -101,6 +114,25 @@ def test_seeds_at_different_iterations_are_compared_where_all_have_reached(tmp_p
     text = module.markdown(module.summarise(runs), runs)
     assert "| 25 (stale) |" in text and "| 12 |" in text
     assert "2 seeds evaluated, at iterations 25, 12" in text
+
+
+def test_runs_under_one_label_are_compared_as_seeds_with_their_evaluations(tmp_path):
+    for seed, returns in enumerate((np.arange(10.0), np.arange(12.0) * 2)):
+        _fake_run(tmp_path, f"gcn_s{seed}", returns, evaluated_at=len(returns))
+        report = tmp_path / f"gcn_s{seed}" / "eval" / "evaluation.json"
+        evaluated = json.loads(report.read_text())
+        evaluated["windows"]["t10-20"]["drag_reduction_percent"] = 2.0 + seed
+        report.write_text(json.dumps(evaluated))
+    _fake_run(tmp_path, "mlp_s0", np.arange(20.0))  # not evaluated
+    runs = [f"gcn={tmp_path / 'gcn_s0'}", f"gcn={tmp_path / 'gcn_s1'}", f"mlp={tmp_path / 'mlp_s0'}"]
+    compared = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "compare_runs.py"), *runs],
+                              capture_output=True, text=True, timeout=120)
+    gcn, mlp = (json.loads(line) for line in compared.stdout.splitlines())
+    assert (gcn["seeds"], gcn["iterations"], gcn["of"], mlp["seeds"]) == (2, 10, [10, 12], 1), compared.stderr
+    # the last 5 of the first 10 iterations: returns 5..9 and 10..18
+    assert gcn["return_last5"] == {"mean": 10.5, "min": 7.0, "max": 14.0} and mlp["return_last5"] == 7.0
+    assert gcn["t10-20"]["drag_reduction_percent"] == {"mean": 2.5, "min": 2.0, "max": 3.0}
+    assert gcn["t50-100"]["r_D"] == {"mean": -0.5, "min": -0.5, "max": -0.5} and "t10-20" not in mlp
 
 
 def test_the_actuation_spectrum_finds_a_peak_between_its_bins(tmp_path):

@@ -121,7 +121,7 @@ def test_resumed_run_equals_uninterrupted_run(tmp_path):
 def test_train_kill_resume_and_evaluate_cli(tmp_path):
     out = tmp_path / "run"
     args = ["train", "--policy", "gcn", "--iterations", "6", "--envs", "2", "--t-end", "1", "--out", str(out),
-            "--quiet", "--no-compile", "--fast-grid", "--target-kl", "0.05"]
+            "--quiet", "--no-compile", "--fast-grid", "--target-kl", "0.05", "--actor-lr-final", "5e-5"]
     # bank settings of the tests: pass them through a scenario file
     scenario = tmp_path / "s.toml"
     from afc_graph.scenario import SCENARIO_DIR
@@ -142,7 +142,8 @@ def test_train_kill_resume_and_evaluate_cli(tmp_path):
     done = _cli(*args, "--resume", timeout=600)
     assert done.returncode == 0, done.stderr
     assert load_checkpoint(out / "checkpoint.pt")["iteration"] == 6
-    assert load_checkpoint(out / "checkpoint.pt")["ppo_config"]["target_kl"] == 0.05
+    saved = load_checkpoint(out / "checkpoint.pt")["ppo_config"]
+    assert saved["target_kl"] == 0.05 and saved["actor_lr_final"] == 5e-5
     assert len((out / "progress.csv").read_text().splitlines()) == 7  # header + 6 iterations, none lost
     ev = _cli("evaluate", "--checkpoint", str(out / "checkpoint.pt"), "--t-end", "12", "--out", str(tmp_path / "ev"),
               "--no-compile", timeout=600)

@@ -85,13 +85,23 @@ def spectra(run: Path, window=(50.0, 100.0)):
     return f, out
 
 
+#: Upper end of the shedding band, f D / U_b: above it lie the harmonics of the control rate (the actions
+#: change every 0.25 t*, so an action that flips sign at every step puts its power at 2).
+SHEDDING_BAND = 1.0
+
+
 def actuation_peak(run: Path, window=(50.0, 100.0)):
-    """Peak frequencies (f D / U_b) of Q of the controlled flow and of C_L of the uncontrolled one."""
+    """Peak frequencies (f D / U_b) of Q and of C_L of the controlled flow (C_L within the shedding band:
+    above it the jets' direct lift at the control rate can outweigh the wake's) and of the uncontrolled
+    C_L, and the share of Q's power above the shedding band (``q_fast_share``: actions that chatter)."""
     found = spectra(run, window)
     if found is None:
         return None
     f, psd = found
-    return {f"{name}_peak_st": _peak(f, psd[name]) for name in ("q", "cl_uncontrolled")}
+    band = f < SHEDDING_BAND
+    return {"q_peak_st": _peak(f, psd["q"]), "cl_peak_st": _peak(f[band], psd["cl"][band]),
+            "cl_uncontrolled_peak_st": _peak(f, psd["cl_uncontrolled"]),
+            "q_fast_share": float(psd["q"][~band].sum() / psd["q"].sum())}
 
 
 def _peak(f: np.ndarray, psd: np.ndarray) -> float:
@@ -194,6 +204,8 @@ def summarise(runs: list[dict]) -> dict:
         if peaks:
             row["actuation_peak_st"] = _spread([p["q_peak_st"] for p in peaks])
             row["shedding_st"] = _spread([p["cl_uncontrolled_peak_st"] for p in peaks])
+            row["controlled_shedding_st"] = _spread([p["cl_peak_st"] for p in peaks])
+            row["q_fast_share"] = _spread([p["q_fast_share"] for p in peaks])
         out[policy] = row
     return out
 
@@ -314,10 +326,12 @@ def markdown(summary: dict, runs: list[dict], found: dict | None = None) -> str:
     lines += [f"| {source} | {drag} | {r_d} |" for source, drag, r_d in PUBLISHED]
     peaks = [(k, v) for k, v in summary.items() if "actuation_peak_st" in v]
     if peaks:
-        lines += ["", "Actuation spectrum (t* ∈ [50, 100]): peak of Q(t) against the uncontrolled shedding, "
-                  "f D / U_b:", ""]
-        lines += [f"- {k.upper()}: Q {_fmt(v['actuation_peak_st'], 1, 3)}, shedding {_fmt(v['shedding_st'], 1, 3)}"
-                  for k, v in peaks]
+        lines += ["", "Actuation spectrum (t* ∈ [50, 100]): peak of Q(t) against the controlled and the "
+                  "uncontrolled shedding (peaks of C_L), f D / U_b, and the share of Q's power above "
+                  f"f D / U_b = {SHEDDING_BAND:g} (the control rate's chatter):", ""]
+        lines += [f"- {k.upper()}: Q {_fmt(v['actuation_peak_st'], 1, 3)}, controlled shedding "
+                  f"{_fmt(v['controlled_shedding_st'], 1, 3)}, uncontrolled {_fmt(v['shedding_st'], 1, 3)}; "
+                  f"fast share {_fmt(v['q_fast_share'], 1, 3)}" for k, v in peaks]
     return "\n".join(lines) + "\n"
 
 

@@ -91,15 +91,15 @@ SHEDDING_BAND = 1.0
 
 
 def actuation_peak(run: Path, window=(50.0, 100.0)):
-    """Peak frequencies (f D / U_b) of Q and of C_L of the controlled flow (C_L within the shedding band:
-    above it the jets' direct lift at the control rate can outweigh the wake's) and of the uncontrolled
-    C_L, and the share of Q's power above the shedding band (``q_fast_share``: actions that chatter)."""
+    """Peak frequencies (f D / U_b) of Q and of C_L of the controlled flow, both within the shedding band
+    (above it a chattering policy's actions and the jets' direct lift can outweigh the wake's), and of the
+    uncontrolled C_L, and the share of Q's power above the shedding band (``q_fast_share``: the chatter)."""
     found = spectra(run, window)
     if found is None:
         return None
     f, psd = found
     band = f < SHEDDING_BAND
-    return {"q_peak_st": _peak(f, psd["q"]), "cl_peak_st": _peak(f[band], psd["cl"][band]),
+    return {"q_peak_st": _peak(f[band], psd["q"][band]), "cl_peak_st": _peak(f[band], psd["cl"][band]),
             "cl_uncontrolled_peak_st": _peak(f, psd["cl_uncontrolled"]),
             "q_fast_share": float(psd["q"][~band].sum() / psd["q"].sum())}
 
@@ -326,9 +326,9 @@ def markdown(summary: dict, runs: list[dict], found: dict | None = None) -> str:
     lines += [f"| {source} | {drag} | {r_d} |" for source, drag, r_d in PUBLISHED]
     peaks = [(k, v) for k, v in summary.items() if "actuation_peak_st" in v]
     if peaks:
-        lines += ["", "Actuation spectrum (t* ∈ [50, 100]): peak of Q(t) against the controlled and the "
-                  "uncontrolled shedding (peaks of C_L), f D / U_b, and the share of Q's power above "
-                  f"f D / U_b = {SHEDDING_BAND:g} (the control rate's chatter):", ""]
+        lines += ["", f"Actuation spectrum (t* ∈ [50, 100]): peak of Q(t) below f D / U_b = {SHEDDING_BAND:g} "
+                  "against the controlled and the uncontrolled shedding (peaks of C_L), and the share of Q's "
+                  f"power above f D / U_b = {SHEDDING_BAND:g} (actions that chatter at the control rate):", ""]
         lines += [f"- {k.upper()}: Q {_fmt(v['actuation_peak_st'], 1, 3)}, controlled shedding "
                   f"{_fmt(v['controlled_shedding_st'], 1, 3)}, uncontrolled {_fmt(v['shedding_st'], 1, 3)}; "
                   f"fast share {_fmt(v['q_fast_share'], 1, 3)}" for k, v in peaks]

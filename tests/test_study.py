@@ -138,15 +138,15 @@ def test_runs_under_one_label_are_compared_as_seeds_with_their_evaluations(tmp_p
 def test_the_actuation_spectrum_finds_a_peak_between_its_bins(tmp_path):
     module = _summary_module()
     t = np.arange(1, 33201) * 0.003  # an evaluation's sampling over t* in (0, 99.6]
-    # Q: the wake's frequency plus a chatter at the control rate holding a fifth of its power
-    q = np.stack([0.01 * np.sin(2 * np.pi * 0.307 * t) + 0.005 * np.sin(2 * np.pi * 2.0 * t), np.zeros_like(t)])
+    # Q: the wake's frequency plus a chatter at the control rate that holds most of its power
+    q = np.stack([0.01 * np.sin(2 * np.pi * 0.307 * t) + 0.015 * np.sin(2 * np.pi * 2.0 * t), np.zeros_like(t)])
     cl = np.stack([np.sin(2 * np.pi * 0.29 * t), np.sin(2 * np.pi * 0.3013 * t) + 0.1 * np.sin(2 * np.pi * 0.9 * t)])
     (tmp_path / "eval").mkdir()
     np.savez(tmp_path / "eval" / "series.npz", t=t, cd=np.zeros_like(q), cl=cl, q=q)
     peaks = module.actuation_peak(tmp_path)
     # bins of 0.02 over [50, 100]: 0.307 and 0.3013 both lie between bins
     assert abs(peaks["q_peak_st"] - 0.307) < 0.002 and abs(peaks["cl_uncontrolled_peak_st"] - 0.3013) < 0.002
-    assert abs(peaks["cl_peak_st"] - 0.29) < 0.002 and abs(peaks["q_fast_share"] - 0.2) < 0.01
+    assert abs(peaks["cl_peak_st"] - 0.29) < 0.002 and abs(peaks["q_fast_share"] - 0.9 / 1.3) < 0.01
     runs = [{"run": ".", "actuation": peaks}]
     assert module.actuation_spectra(tmp_path, runs, tmp_path / "spectra.png")
     assert (tmp_path / "spectra.png").stat().st_size > 5000

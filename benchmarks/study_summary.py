@@ -202,10 +202,9 @@ def summarise(runs: list[dict]) -> dict:
                     "amp_q": _spread([e["controlled"]["amp_q"] for e in evals])}
         peaks = [r["actuation"] for r in group if r.get("actuation")]
         if peaks:
-            row["actuation_peak_st"] = _spread([p["q_peak_st"] for p in peaks])
-            row["shedding_st"] = _spread([p["cl_uncontrolled_peak_st"] for p in peaks])
-            row["controlled_shedding_st"] = _spread([p["cl_peak_st"] for p in peaks])
-            row["q_fast_share"] = _spread([p["q_fast_share"] for p in peaks])
+            for name, key in (("actuation_peak_st", "q_peak_st"), ("shedding_st", "cl_uncontrolled_peak_st"),
+                              ("controlled_shedding_st", "cl_peak_st"), ("q_fast_share", "q_fast_share")):
+                row[name] = _spread([p[key] for p in peaks])
         out[policy] = row
     return out
 

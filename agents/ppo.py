@@ -12,6 +12,7 @@ a resumed run equals an uninterrupted one with the same seed on CPU.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import dataclasses
 import json
@@ -122,12 +123,29 @@ class PPOConfig:
         return out
 
 
+@contextlib.contextmanager
+def _one_thread():
+    """Run the block on one intra-op thread, then restore the process's thread count.
+
+    A matrix product rounds differently when the BLAS library splits it over another number of threads
+    (the GCN's first GCNConv on 11 nodes does, with 1 and 2 threads on an AVX2 CPU). Rollout workers run
+    with fewer threads than the learner, so the networks' evaluation must not depend on the count.
+    """
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(threads)
+
+
 def collect(env, actor, critic, phases: torch.Tensor, noise: torch.Tensor) -> dict:
     """One episode of every flow of ``env`` from bank ``phases (B,)``, actions ``mean + std * noise (T, B)``.
 
-    The networks see one flow at a time, so a flow's actions and values do not depend on which flows
-    share its batch (batched matrix products round differently for other batch sizes): a run split over
-    rollout workers repeats the single-process run bit for bit. Returns ``obs (T, B, N, F)``, ``actions``,
+    The networks see one flow at a time, on one thread, so a flow's actions and values depend neither on
+    which flows share its batch (batched matrix products round differently for other batch sizes) nor on
+    the process's thread count: a run split over rollout workers repeats the single-process run bit for
+    bit. Returns ``obs (T, B, N, F)``, ``actions``,
     ``logp``, ``rewards``, ``values``, ``drag`` (each ``(T, B)``) and ``last_value (B,)``.
     """
     T, B = noise.shape
@@ -139,14 +157,16 @@ def collect(env, actor, critic, phases: torch.Tensor, noise: torch.Tensor) -> di
     with torch.no_grad():
         for t in range(T):
             obs_buf[t] = obs
-            out = torch.cat([actor(obs[b:b + 1], env.edge_index) for b in range(B)])
-            dist = action_distribution(out)
-            action = dist.mean + dist.stddev * noise[t]
-            act_buf[t], logp_buf[t] = action, dist.log_prob(action)
-            val_buf[t] = torch.cat([critic(obs[b:b + 1]) for b in range(B)])
+            with _one_thread():
+                out = torch.cat([actor(obs[b:b + 1], env.edge_index) for b in range(B)])
+                dist = action_distribution(out)
+                action = dist.mean + dist.stddev * noise[t]
+                act_buf[t], logp_buf[t] = action, dist.log_prob(action)
+                val_buf[t] = torch.cat([critic(obs[b:b + 1]) for b in range(B)])
             obs, reward, _, _, info = env.step(to_env_action(action))
             rew_buf[t], drag_buf[t] = reward, info["drag_mean"]
-        last_value = torch.cat([critic(obs[b:b + 1]) for b in range(B)])  # episodes end by truncation: bootstrap
+        with _one_thread():  # episodes end by truncation: bootstrap
+            last_value = torch.cat([critic(obs[b:b + 1]) for b in range(B)])
     return {"obs": obs_buf, "actions": act_buf, "logp": logp_buf, "rewards": rew_buf, "values": val_buf,
             "drag": drag_buf, "last_value": last_value}
 

@@ -19,8 +19,10 @@ RUN = dict(num_envs=4, t_end=1.0, compile=True, overrides={"bank": TEST_BANK, "f
 
 
 @pytest.fixture(scope="module")
-def local_cluster():
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, ignore_reinit_error=True)
+def local_cluster(bank_cache):
+    # the workers' processes build their kernels in the tests' cache, not in the user's
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, ignore_reinit_error=True,
+             runtime_env={"env_vars": {"AFC_GRAPH_CACHE": str(bank_cache)}})
     yield
     ray.shutdown()
 

@@ -46,34 +46,36 @@ run() {  # run POLICY SEED [SCENARIO]: train (resuming), then evaluate greedily
 }
 
 # 1. training and greedy evaluation (t* in [10, 20] and [50, 100] against the uncontrolled and symmetric flows),
-#    JOBS runs at a time
+#    JOBS runs at a time (the invariance experiments and the experiments of step 3 too)
 JOBS=${JOBS:-1}
 THREADS=$(( $(nproc) / JOBS > 0 ? $(nproc) / JOBS : 1 ))
-launch() {
+launch() {  # launch STEP ARGS...: the step (run or experiment) in the background while fewer than JOBS run
   if (( JOBS > 1 )); then
-    OMP_NUM_THREADS=$THREADS run "$@" &
+    OMP_NUM_THREADS=$THREADS "$@" &
     if (( $(jobs -rp | wc -l) >= JOBS )); then wait -n; fi  # a failed run stops the script (set -e)
   else
-    run "$@"
+    "$@"
   fi
 }
-for seed in 0 1 2; do launch gcn "$seed"; done
-for seed in 0 1; do launch mlp "$seed"; done
-launch egcn 0 cylinder11_centred
-for pid in $(jobs -p); do wait "$pid"; done
+wait_all() { for pid in $(jobs -p); do wait "$pid"; done; }
+for seed in 0 1 2; do launch run gcn "$seed"; done
+for seed in 0 1; do launch run mlp "$seed"; done
+launch run egcn 0 cylinder11_centred
+wait_all
 
 # 2. invariance on these policies: shuffled probes, reflection, rotation, zero-shot layout transfer
 ckpt() { echo "$STUDY/$1/checkpoint.pt"; }
-$AFC invariance --checkpoint "$(ckpt gcn_s0)" "$(ckpt gcn_s1)" "$(ckpt gcn_s2)" "$(ckpt mlp_s0)" "$(ckpt mlp_s1)" \
-    --transform permute "${INVARIANCE[@]}" --out "$STUDY/permute" --quiet > /dev/null
-$AFC invariance --checkpoint "$(ckpt gcn_s0)" "$(ckpt egcn_s0)" "$(ckpt mlp_s0)" --transform reflect \
+launch $AFC invariance --checkpoint "$(ckpt gcn_s0)" "$(ckpt gcn_s1)" "$(ckpt gcn_s2)" "$(ckpt mlp_s0)" \
+    "$(ckpt mlp_s1)" --transform permute "${INVARIANCE[@]}" --out "$STUDY/permute" --quiet > /dev/null
+launch $AFC invariance --checkpoint "$(ckpt gcn_s0)" "$(ckpt egcn_s0)" "$(ckpt mlp_s0)" --transform reflect \
     "${INVARIANCE[@]}" --out "$STUDY/reflect" --quiet > /dev/null
-$AFC invariance --checkpoint "$(ckpt gcn_s0)" "$(ckpt gcn_s1)" "$(ckpt gcn_s2)" --transform rotate --angle 30 \
+launch $AFC invariance --checkpoint "$(ckpt gcn_s0)" "$(ckpt gcn_s1)" "$(ckpt gcn_s2)" --transform rotate --angle 30 \
     "${INVARIANCE[@]}" --out "$STUDY/rotate" --quiet > /dev/null
 for target in wake9 ring random11; do
-  $AFC invariance --checkpoint "$(ckpt gcn_s0)" "$(ckpt gcn_s1)" "$(ckpt gcn_s2)" --transform "layout=$target" \
+  launch $AFC invariance --checkpoint "$(ckpt gcn_s0)" "$(ckpt gcn_s1)" "$(ckpt gcn_s2)" --transform "layout=$target" \
       "${INVARIANCE[@]}" --out "$STUDY/layout_$target" --quiet > /dev/null
 done
+wait_all
 
 # 3. why the policies learn slowly, on the fast grid (25 times cheaper; the learning dynamics are what is
 #    compared), GCN seed 0: (a) the actor's epochs stop at the KL target: the paper's target against a looser
@@ -92,15 +94,17 @@ experiment() {  # experiment DIR POLICY SEED CRITIC_HEAD KL [TRAIN FLAGS...]
   $AFC evaluate --checkpoint "$out/checkpoint.pt" "${KL_EVAL[@]}" --out "$out/eval" --quiet > /dev/null
 }
 for kl in 0.025 0.1; do
-  experiment "$STUDY/kl_target/kl$kl" gcn 0 tanh "$kl"
-  experiment "$STUDY/critic/linear_kl$kl" gcn 0 linear "$kl"
+  launch experiment "$STUDY/kl_target/kl$kl" gcn 0 tanh "$kl"
+  launch experiment "$STUDY/critic/linear_kl$kl" gcn 0 linear "$kl"
 done
-experiment "$STUDY/reward/lift_period" gcn 0 linear 0.025 --set reward.lift_ema_time=3.3
+launch experiment "$STUDY/reward/lift_period" gcn 0 linear 0.025 --set reward.lift_ema_time=3.3
 for seed in 0 1 2; do
-  experiment "$STUDY/actor_lr/gcn_lr2e-4_s$seed" gcn "$seed" linear 0.025
-  experiment "$STUDY/actor_lr/gcn_lr5e-5_s$seed" gcn "$seed" linear 0.025 --actor-lr 5e-5 --actor-lr-final 2.5e-5
-  experiment "$STUDY/actor_lr/mlp_lr2e-4_s$seed" mlp "$seed" linear 0.025
+  launch experiment "$STUDY/actor_lr/gcn_lr2e-4_s$seed" gcn "$seed" linear 0.025
+  launch experiment "$STUDY/actor_lr/gcn_lr5e-5_s$seed" gcn "$seed" linear 0.025 --actor-lr 5e-5 \
+      --actor-lr-final 2.5e-5
+  launch experiment "$STUDY/actor_lr/mlp_lr2e-4_s$seed" mlp "$seed" linear 0.025
 done
+wait_all
 
 # 4. the summary: summary.md, summary.json, learning_curves.png
 $PYTHON benchmarks/study_summary.py "$STUDY"

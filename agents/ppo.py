@@ -145,8 +145,8 @@ def collect(env, actor, critic, phases: torch.Tensor, noise: torch.Tensor) -> di
     The networks see one flow at a time, on one thread, so a flow's actions and values depend neither on
     which flows share its batch (batched matrix products round differently for other batch sizes) nor on
     the process's thread count: a run split over rollout workers repeats the single-process run bit for
-    bit. Returns ``obs (T, B, N, F)``, ``actions``,
-    ``logp``, ``rewards``, ``values``, ``drag`` (each ``(T, B)``) and ``last_value (B,)``.
+    bit. Returns ``obs (T, B, N, F)``, ``actions``, ``logp``, ``rewards``, ``values``, ``drag`` (each
+    ``(T, B)``) and ``last_value (B,)``.
     """
     T, B = noise.shape
     obs_buf = torch.zeros(T, B, env.num_nodes, env.num_features, device=env.device)

@@ -24,6 +24,8 @@ if [[ "${1:-}" == "--smoke" ]]; then
   TRAIN=(--fast-grid --envs 2 --t-end 1 --iterations 1)
   EVAL=(--t-end 2 --no-animation)
   INVARIANCE=(--t-end 1 --seeds 1)
+  CHATTER=(--t-end 20)
+  CHATTER_RATIOS=(10)
   KL_TRAIN=(--envs 2 --t-end 1 --iterations 1)
   KL_EVAL=(--t-end 2 --no-animation)
 else
@@ -32,6 +34,8 @@ else
   if [[ -n "${RAY_ADDRESS:-}" ]]; then TRAIN+=(--ray-address "$RAY_ADDRESS"); fi
   EVAL=(--t-end 100)
   INVARIANCE=(--t-end 20 --seeds 2)
+  CHATTER=(--t-end 100)
+  CHATTER_RATIOS=(10 20 40)
   KL_TRAIN=(--envs 16 --iterations 30)
   KL_EVAL=(--t-end 40 --no-animation)
 fi
@@ -74,6 +78,15 @@ launch $AFC invariance --checkpoint "$(ckpt gcn_s0)" "$(ckpt gcn_s1)" "$(ckpt gc
 for target in wake9 ring random11; do
   launch $AFC invariance --checkpoint "$(ckpt gcn_s0)" "$(ckpt gcn_s1)" "$(ckpt gcn_s2)" --transform "layout=$target" \
       "${INVARIANCE[@]}" --out "$STUDY/layout_$target" --quiet > /dev/null
+done
+# 2b. why a policy chatters (benchmarks/chatter.py): the probes' response to one action (the jets ring the
+#     channel's antisymmetric acoustic mode) and the GCNs' closed loops at the bulk viscosity they trained on
+#     (10 nu) and with the sound damped more
+mkdir -p "$STUDY/chatter"
+for ratio in "${CHATTER_RATIOS[@]}"; do
+  rm -f "$STUDY/chatter/zeta$ratio.jsonl"
+  launch $PYTHON benchmarks/chatter.py "$(ckpt gcn_s0)" "$(ckpt gcn_s1)" "$(ckpt gcn_s2)" \
+      --set "bulk_viscosity_ratio=$ratio" "${CHATTER[@]}" --out "$STUDY/chatter/zeta$ratio.jsonl" > /dev/null
 done
 wait_all
 

@@ -2,7 +2,8 @@
 
 A study directory holds one run per policy and seed, ``<policy>_s<seed>/`` (``progress.csv``, and
 ``eval/evaluation.json`` with ``eval/series.npz`` once evaluated). This writes into the study directory
-``summary.json``, ``summary.md``, ``learning_curves.png`` (return and mean C_D per iteration: the
+``summary.json``, ``summary.md`` (with the chatter measurements of ``chatter/*.jsonl``, written by
+``benchmarks/chatter.py``, where there are any), ``learning_curves.png`` (return and mean C_D per iteration: the
 mean over seeds, shaded from the lowest to the highest seed) and ``actuation_spectra.png`` (the spectra
 of Q and C_L of every evaluated run over t* in [50, 100]), and prints the JSON.
 
@@ -257,6 +258,56 @@ def invariance(study: Path) -> dict:
     return out
 
 
+def chatter(study: Path) -> dict:
+    """The lines ``benchmarks/chatter.py`` wrote into ``study/chatter/*.jsonl``: the impulse responses and
+    the closed loops, each with the bulk viscosity it ran at."""
+    rows = []
+    for path in sorted((study / "chatter").glob("*.jsonl")):
+        rows += [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+    rows.sort(key=lambda r: r["bulk_viscosity_ratio"])
+    return {"impulse": [r for r in rows if r["kind"] == "impulse"],
+            "closed_loop": [r for r in rows if r["kind"] == "closed_loop"]}
+
+
+def _number(value, spec: str) -> str:
+    return "–" if value is None else format(value, spec)
+
+
+def _other_settings(row: dict) -> str:
+    """The scenario overrides of a chatter.py line besides the bulk viscosity, or a dash."""
+    other = {k: v for k, v in row.get("set", {}).items() if k != "bulk_viscosity_ratio"}
+    return ", ".join(f"{k}={v}" for k, v in other.items()) or "–"
+
+
+def _chatter_markdown(found: dict) -> list[str]:
+    lines = []
+    if found.get("impulse"):
+        lines += ["", "The probes' response to one action (benchmarks/chatter.py): its spectrum's peak after the "
+                  "pulse, the channel's antisymmetric acoustic mode c_s / (2 H), the share of the response's power "
+                  "within 30% of it, and the rms of that part in consecutive 2 t* windows after the pulse:", "",
+                  "| bulk viscosity ζ / ν | other settings | peak f D / U_b | c_s / (2 H) | power near it | "
+                  "ringing rms |", "|---|---|---|---|---|---|"]
+        lines += [f"| {r['bulk_viscosity_ratio']:g} | {_other_settings(r)} | "
+                  f"{r['peak_st']:.2f} (bins of {r['resolution_st']:.2f}) | "
+                  f"{r['acoustic_mode_st']:.2f} | {r['acoustic_power_share']:.0%} | "
+                  f"{', '.join(f'{v:.3f}' for v in r['ringing_rms'])} |" for r in found["impulse"]]
+    if found.get("closed_loop"):
+        lines += ["", "The GCNs' greedy closed loops at other bulk viscosities (benchmarks/chatter.py), beside the "
+                  "uncontrolled flow of the same configuration:", "",
+                  "| run | iteration | bulk viscosity ζ / ν | other settings | window | drag reduction % | "
+                  f"C_L amplitude | ⟨Q/Q_ref⟩ | Q's power above f D / U_b = {SHEDDING_BAND:g} |",
+                  "|---|---|---|---|---|---|---|---|---|"]
+        for r in sorted(found["closed_loop"], key=lambda r: (r["checkpoint"], r["bulk_viscosity_ratio"],
+                                                               _other_settings(r))):
+            for w in r["windows"]:
+                lines.append(f"| {Path(r['checkpoint']).parent.name} | {r['iterations']} | "
+                             f"{r['bulk_viscosity_ratio']:g} | {_other_settings(r)} | "
+                             f"{w['window'][0]:g}–{w['window'][1]:g} | "
+                             f"{w['drag_reduction_percent']:.2f} | {_number(w['amp_cl'], '.3f')} | "
+                             f"{w['mean_q']:+.4f} | {w['q_fast_share']:.1%} |")
+    return lines
+
+
 def _invariance_markdown(found: dict) -> list[str]:
     if not found:
         return []
@@ -289,9 +340,10 @@ def _fmt(s, scale=1.0, digits=2):
     return f"{s['mean'] * scale:.{digits}f} [{s['min'] * scale:.{digits}f}, {s['max'] * scale:.{digits}f}]"
 
 
-def markdown(summary: dict, runs: list[dict], found: dict | None = None) -> str:
+def markdown(summary: dict, runs: list[dict], found: dict | None = None, chattering: dict | None = None) -> str:
     """summary.md: the runs, the policies (``summary``, from :func:`summarise`), the invariance experiments
-    (``found``, from :func:`invariance`), the published results and the actuation's spectral peaks."""
+    (``found``, from :func:`invariance`), the published results, the actuation's spectral peaks and the
+    chatter measurements (``chattering``, from :func:`chatter`)."""
     lines = ["# Training study", "", "Mean over seeds, [lowest, highest] seed in brackets.", "",
              "| run | iterations | final return (last 10) | late gain / total gain | plateaued | critic | "
              "critic's explained variance (last 5) | evaluated at iteration |", "|---|---|---|---|---|---|---|---|"]
@@ -331,6 +383,7 @@ def markdown(summary: dict, runs: list[dict], found: dict | None = None) -> str:
         lines += [f"- {k.upper()}: Q {_fmt(v['actuation_peak_st'], 1, 3)}, controlled shedding "
                   f"{_fmt(v['controlled_shedding_st'], 1, 3)}, uncontrolled {_fmt(v['shedding_st'], 1, 3)}; "
                   f"fast share {_fmt(v['q_fast_share'], 1, 3)}" for k, v in peaks]
+    lines += _chatter_markdown(chattering or {})
     return "\n".join(lines) + "\n"
 
 
@@ -353,9 +406,10 @@ def main(argv=None) -> dict:
         sys.exit(f"{args.study}: no runs named <policy>_s<seed> with a progress.csv")
     summary = summarise(runs)
     found = invariance(args.study)
-    result = {"policies": summary, "invariance": found}
+    chattering = chatter(args.study)
+    result = {"policies": summary, "invariance": found, "chatter": chattering}
     (args.study / "summary.json").write_text(json.dumps(result, indent=2, allow_nan=False))
-    (args.study / "summary.md").write_text(markdown(summary, runs, found))
+    (args.study / "summary.md").write_text(markdown(summary, runs, found, chattering))
     learning_curves(runs, args.study / "learning_curves.png")
     actuation_spectra(args.study, runs, args.study / "actuation_spectra.png")
     print(json.dumps(result))

@@ -11,6 +11,18 @@ import math
 
 import numpy as np
 
+#: Upper end of the shedding band, f D / U_b: above it lie the harmonics of the control rate (the actions
+#: change every 0.25 t*, so an action that flips sign at every step puts its power at 2). The share of a jet
+#: signal's power above it measures chatter.
+SHEDDING_BAND = 1.0
+
+
+def power_share_above(freq: np.ndarray, power: np.ndarray, cutoff: float = SHEDDING_BAND) -> float:
+    """Share of the power spectrum ``power`` at frequencies ``freq >= cutoff`` (0 for a spectrum of zeros)."""
+    power = np.asarray(power, dtype=float)
+    total = power.sum()
+    return float(power[np.asarray(freq) >= cutoff].sum() / total) if total > 0 else 0.0
+
 
 def window(t: np.ndarray, values: np.ndarray, start: float, end: float) -> np.ndarray:
     """Values with ``start <= t <= end``."""

@@ -38,12 +38,10 @@ from scipy.signal import welch
 import afc_graph
 from afc_graph.cli import parse_override
 from afc_graph.scenario import scenario_from_dict
-from afc_graph.statistics import oscillation_amplitude
+from afc_graph.statistics import SHEDDING_BAND, oscillation_amplitude, power_share_above
 from agents.evaluate import rollout, strict_json
 from agents.ppo import load_checkpoint, policy_from_checkpoint
 
-#: f D / U_b above which Q's power counts as chatter (as in benchmarks/study_summary.py)
-SHEDDING_BAND = 1.0
 #: Half-width of the band around the acoustic mode's frequency whose part of the response is "the ringing"
 ACOUSTIC_BAND = 0.3
 #: t* of the windows after the pulse over which the response's rms is given
@@ -53,7 +51,7 @@ RMS_WINDOW = 2.0
 def fast_share(t: np.ndarray, q: np.ndarray) -> float:
     """Share of the power of Q(t) above :data:`SHEDDING_BAND` (one Hann-windowed segment over the series)."""
     f, psd = welch(q - q.mean(), fs=1.0 / float(t[1] - t[0]), nperseg=len(q))
-    return float(psd[f >= SHEDDING_BAND].sum() / psd.sum()) if psd.sum() > 0 else 0.0
+    return power_share_above(f, psd, SHEDDING_BAND)
 
 
 def impulse_response(env, delta: float = 0.05, t_end: float = 8.0) -> dict:
@@ -77,19 +75,18 @@ def impulse_response(env, delta: float = 0.05, t_end: float = 8.0) -> dict:
     band = (f > (1 - ACOUSTIC_BAND) * mode) & (f < (1 + ACOUSTIC_BAND) * mode)
     ringing = np.fft.irfft(np.where(band[:, None], np.fft.rfft(after, axis=0), 0), n=len(after), axis=0)
     span = round(RMS_WINDOW / flow.config.dt)
-
-    def rms(x, k):
-        return float(np.sqrt((x[k * span:(k + 1) * span] ** 2).mean()))
-
-    sampled = r[per - 1::per]  # what the policy sees: the end of each control interval
-    sampled_span = round(RMS_WINDOW / env.scenario.episode.control_interval)
+    sampled = r[2 * per - 1::per]  # what the policy sees after the pulse: the end of each control interval
     return {"peak_st": float(f[1 + int(np.argmax(power[1:]))]), "resolution_st": float(f[1]),
             "acoustic_mode_st": mode, "acoustic_peak_st": float(f[band][np.argmax(power[band])]),
             "acoustic_power_share": float(power[band].sum() / power[1:].sum()),
             "after_pulse": [[k * RMS_WINDOW, (k + 1) * RMS_WINDOW] for k in range(len(after) // span)],
-            "ringing_rms": [rms(ringing, k) for k in range(len(after) // span)],
-            "sampled_rms": [float(np.sqrt((sampled[1 + k * sampled_span:1 + (k + 1) * sampled_span] ** 2).mean()))
-                            for k in range((len(sampled) - 1) // sampled_span)]}
+            "ringing_rms": _window_rms(ringing, span),
+            "sampled_rms": _window_rms(sampled, round(RMS_WINDOW / env.scenario.episode.control_interval))}
+
+
+def _window_rms(x: np.ndarray, span: int) -> list[float]:
+    """Root mean square of ``x`` over each whole window of ``span`` rows."""
+    return [float(np.sqrt((x[k * span:(k + 1) * span] ** 2).mean())) for k in range(len(x) // span)]
 
 
 def closed_loop_stats(res: dict, windows) -> list[dict]:

@@ -31,6 +31,7 @@ from pathlib import Path
 import numpy as np
 from scipy.signal import welch
 
+from afc_graph.statistics import SHEDDING_BAND, power_share_above
 from agents.ppo import LEGACY_CRITIC_HEAD
 
 #: Published results on the same benchmark, as their papers state them (drag reduction, r_D).
@@ -86,11 +87,6 @@ def spectra(run: Path, window=(50.0, 100.0)):
     return f, out
 
 
-#: Upper end of the shedding band, f D / U_b: above it lie the harmonics of the control rate (the actions
-#: change every 0.25 t*, so an action that flips sign at every step puts its power at 2).
-SHEDDING_BAND = 1.0
-
-
 def actuation_peak(run: Path, window=(50.0, 100.0)):
     """Peak frequencies (f D / U_b) of Q and of C_L of the controlled flow, both within the shedding band
     (above it a chattering policy's actions and the jets' direct lift can outweigh the wake's), and of the
@@ -102,7 +98,7 @@ def actuation_peak(run: Path, window=(50.0, 100.0)):
     band = f < SHEDDING_BAND
     return {"q_peak_st": _peak(f[band], psd["q"][band]), "cl_peak_st": _peak(f[band], psd["cl"][band]),
             "cl_uncontrolled_peak_st": _peak(f, psd["cl_uncontrolled"]),
-            "q_fast_share": float(psd["q"][~band].sum() / psd["q"].sum())}
+            "q_fast_share": power_share_above(f, psd["q"], SHEDDING_BAND)}
 
 
 def _peak(f: np.ndarray, psd: np.ndarray) -> float:

@@ -2,14 +2,15 @@
 
 Two measurements, one JSON line each.
 
-``impulse``: two uncontrolled flows from bank phase 0; flow 1 gets the jets at ``--delta`` (an action, in
-[-1, 1]) for one control interval, then none. The difference of the two flows' probe observations, per unit
-of action, is the response the policy sees to one action. The line gives its spectrum's peak after the pulse
-(the frequency ``f D / U_b`` at which it rings), the frequency ``c_s / (2 H)`` of the channel's first
-transverse acoustic mode (antisymmetric about the centre line, as the jets are; ``c_s = 1 / (sqrt(3) U)`` in
-``U_b`` units) and the peak and share of the response's power within 30% of it, and, in consecutive windows
-of 2 t* after the pulse, the rms over every probe of that band's part of the response (the ringing: how
-fast it decays) and of the whole response sampled as the policy samples it (at the end of each interval).
+``impulse``, once per scenario of the checkpoints: two uncontrolled flows from bank phase 0; flow 1 gets the
+jets at ``--delta`` (an action, in [-1, 1]) for one control interval, then none. The difference of the two
+flows' probe observations, per unit of action, is the response the policy sees to one action. The line gives
+its spectrum's peak after the pulse (the frequency ``f D / U_b`` at which it rings), the frequency
+``c_s / (2 H)`` of the channel's first transverse acoustic mode (antisymmetric about the centre line, as the jets are;
+``c_s = 1 / (sqrt(3) U)`` in ``U_b`` units) and the peak and share of the response's power within 30% of it,
+and, in consecutive windows of 2 t* after the pulse, the rms over every probe of that band's part of the
+response (the ringing: how fast it decays) and of the whole response sampled as the policy samples it (at the
+end of each interval).
 
 ``closed_loop``: the greedy closed loop of each checkpoint beside the uncontrolled flow, as ``afc-graph
 evaluate`` runs it (``agents.evaluate.rollout``), over t* in [0, ``--t-end``]: per window, the drag
@@ -111,7 +112,7 @@ def main(argv=None) -> list[dict]:
     what = p.add_mutually_exclusive_group()
     what.add_argument("--no-impulse", action="store_true", help="only the closed loops")
     what.add_argument("--impulse-only", action="store_true",
-                      help="only the impulse response, on the first checkpoint's scenario")
+                      help="only the impulse responses, one per scenario of the checkpoints")
     p.add_argument("--out", type=Path, help="also append the JSON lines to this file")
     args = p.parse_args(argv)
     if not 0 < args.delta <= 1:
@@ -129,7 +130,8 @@ def main(argv=None) -> list[dict]:
                 fh.write(line + "\n")
         rows.append(row)
 
-    for n, path in enumerate(args.checkpoints):
+    measured = set()  # the scenarios (as configured) whose impulse response is written: once each
+    for path in args.checkpoints:
         ckpt = load_checkpoint(path)
         policy, scenario, cfg = policy_from_checkpoint(ckpt)
         if args.set:
@@ -137,10 +139,12 @@ def main(argv=None) -> list[dict]:
         env = afc_graph.make_env(scenario, num_envs=2)
         common = {"bench": "chatter", "scenario": scenario.name, "set": dict(args.set),
                   "bulk_viscosity_ratio": env.flow.config.bulk_viscosity_ratio}
-        if n == 0 and not args.no_impulse:
+        key = json.dumps(scenario.to_dict(), sort_keys=True, default=str)
+        if key not in measured and not args.no_impulse:
+            measured.add(key)
             emit({**common, "kind": "impulse", "delta": args.delta, **impulse_response(env, args.delta)})
         if args.impulse_only:
-            break
+            continue
         res = rollout(env, policy, args.t_end)
         emit({**common, "kind": "closed_loop", "checkpoint": str(path), "policy": cfg.policy,
               "iterations": int(ckpt["iteration"]), "t_end": args.t_end,

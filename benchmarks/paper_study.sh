@@ -80,12 +80,12 @@ for target in wake9 ring random11; do
       "${INVARIANCE[@]}" --out "$STUDY/layout_$target" --quiet > /dev/null
 done
 # 2b. why a policy chatters (benchmarks/chatter.py): the probes' response to one action (the jets ring the
-#     channel's antisymmetric acoustic mode) and the GCNs' closed loops at the bulk viscosity they trained on
-#     (10 nu) and with the sound damped more
+#     channel's antisymmetric acoustic mode), on each run's geometry, and the GCNs' closed loops (the equivariant
+#     one's too) at the bulk viscosity they trained on (10 nu) and with the sound damped more
 mkdir -p "$STUDY/chatter"
 for ratio in "${CHATTER_RATIOS[@]}"; do
   rm -f "$STUDY/chatter/zeta$ratio.jsonl"
-  launch $PYTHON benchmarks/chatter.py "$(ckpt gcn_s0)" "$(ckpt gcn_s1)" "$(ckpt gcn_s2)" \
+  launch $PYTHON benchmarks/chatter.py "$(ckpt gcn_s0)" "$(ckpt gcn_s1)" "$(ckpt gcn_s2)" "$(ckpt egcn_s0)" \
       --set "bulk_viscosity_ratio=$ratio" "${CHATTER[@]}" --out "$STUDY/chatter/zeta$ratio.jsonl" > /dev/null
 done
 wait_all

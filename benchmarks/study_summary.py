@@ -260,7 +260,7 @@ def chatter(study: Path) -> dict:
     rows = []
     for path in sorted((study / "chatter").glob("*.jsonl")):
         rows += [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
-    rows.sort(key=lambda r: r["bulk_viscosity_ratio"])
+    rows.sort(key=lambda r: (r["scenario"], r["bulk_viscosity_ratio"]))
     return {"impulse": [r for r in rows if r["kind"] == "impulse"],
             "closed_loop": [r for r in rows if r["kind"] == "closed_loop"]}
 
@@ -281,9 +281,9 @@ def _chatter_markdown(found: dict) -> list[str]:
         lines += ["", "The probes' response to one action (benchmarks/chatter.py): its spectrum's peak after the "
                   "pulse, the channel's antisymmetric acoustic mode c_s / (2 H), the share of the response's power "
                   "within 30% of it, and the rms of that part in consecutive 2 t* windows after the pulse:", "",
-                  "| bulk viscosity ζ / ν | other settings | peak f D / U_b | c_s / (2 H) | power near it | "
-                  "ringing rms |", "|---|---|---|---|---|---|"]
-        lines += [f"| {r['bulk_viscosity_ratio']:g} | {_other_settings(r)} | "
+                  "| scenario | bulk viscosity ζ / ν | other settings | peak f D / U_b | c_s / (2 H) | "
+                  "power near it | ringing rms |", "|---|---|---|---|---|---|---|"]
+        lines += [f"| {r['scenario']} | {r['bulk_viscosity_ratio']:g} | {_other_settings(r)} | "
                   f"{r['peak_st']:.2f} (bins of {r['resolution_st']:.2f}) | "
                   f"{r['acoustic_mode_st']:.2f} | {r['acoustic_power_share']:.0%} | "
                   f"{', '.join(f'{v:.3f}' for v in r['ringing_rms'])} |" for r in found["impulse"]]

@@ -53,9 +53,11 @@ def test_the_study_script_runs_every_step_in_smoke_mode(tmp_path):
     assert result["invariance"]["reflect"]["egcn"]["passed"] == 1
     assert "| zero-shot transfer to |" in (tmp_path / "summary.md").read_text()
     chattering = result["chatter"]
-    assert [r["bulk_viscosity_ratio"] for r in chattering["impulse"]] == [10.0]
+    # one impulse response per geometry (the equivariant GCN's is centred), a closed loop per checkpoint
+    assert [(r["scenario"], r["bulk_viscosity_ratio"]) for r in chattering["impulse"]] == [
+        ("cylinder11", 10.0), ("cylinder11_centred", 10.0)]
     runs = sorted(Path(r["checkpoint"]).parent.name for r in chattering["closed_loop"])
-    assert runs == ["gcn_s0", "gcn_s1", "gcn_s2"]
+    assert runs == ["egcn_s0", "gcn_s0", "gcn_s1", "gcn_s2"]
     assert all(0 <= w["q_fast_share"] <= 1 for r in chattering["closed_loop"] for w in r["windows"])
     assert "| run | iteration | bulk viscosity ζ / ν | other settings |" in (tmp_path / "summary.md").read_text()
     for name in ("permute", "reflect", "rotate", "layout_wake9", "layout_ring", "layout_random11"):

@@ -288,8 +288,8 @@ def _chatter_markdown(found: dict) -> list[str]:
                   f"{r['acoustic_mode_st']:.2f} | {r['acoustic_power_share']:.0%} | "
                   f"{', '.join(f'{v:.3f}' for v in r['ringing_rms'])} |" for r in found["impulse"]]
     if found.get("closed_loop"):
-        lines += ["", "The GCNs' greedy closed loops at other bulk viscosities (benchmarks/chatter.py), beside the "
-                  "uncontrolled flow of the same configuration:", "",
+        lines += ["", "The greedy closed loops of the checkpoints measured by benchmarks/chatter.py, at each bulk "
+                  "viscosity, beside the uncontrolled flow of the same configuration:", "",
                   "| run | iteration | bulk viscosity ζ / ν | other settings | window | drag reduction % | "
                   f"C_L amplitude | ⟨Q/Q_ref⟩ | Q's power above f D / U_b = {SHEDDING_BAND:g} |",
                   "|---|---|---|---|---|---|---|---|---|"]

@@ -13,8 +13,9 @@ checkpoint it was made from (marked stale in the run table when training went on
 
 Plateau criterion: a run has plateaued when its return, smoothed over a window of 10% of its iterations,
 gained less than 2% of the run's total gain over the last 20% of the iterations (and the run has at least
-50 iterations). The actuation's spectrum is the Welch estimate of Q(t) over t* in [50, 100]; its peak is
-quoted as a Strouhal number f D / U_b beside the uncontrolled lift's.
+50 iterations); ``iterations_to_plateau`` projects how far a run still is from it. The actuation's
+spectrum is the Welch estimate of Q(t) over t* in [50, 100]; its peak is quoted as a Strouhal number
+f D / U_b beside the uncontrolled lift's.
 
     python benchmarks/study_summary.py docs/experiments/study
 """
@@ -59,6 +60,31 @@ def plateau(returns, share: float = 0.02) -> dict:
     ratio = None if total == 0 else float(late / abs(total))
     return {"iterations": n, "late_gain_share": ratio,
             "plateaued": bool(n >= MIN_ITERATIONS and ratio is not None and ratio < share)}
+
+
+def iterations_to_plateau(returns, share: float = 0.02, span: int = 10, limit: int | None = None) -> int | None:
+    """How many more iterations a run needs to meet the plateau criterion if its return stayed at its mean
+    over the last ``span`` iterations (0 when it meets it now). A projection, not a forecast: a return that
+    keeps rising pushes it back. None when not met within ``limit`` more iterations (default: four times
+    the run's length, at least 200)."""
+    r = [float(x) for x in returns]
+    if not r:
+        return None
+    flat = float(np.mean(r[-span:]))
+    limit = 4 * max(len(r), MIN_ITERATIONS) if limit is None else limit
+    return next((k for k in range(limit + 1) if plateau(r + [flat] * k, share)["plateaued"]), None)
+
+
+def block_means(history: list[dict], size: int = 20) -> list[dict]:
+    """The mean return over each block of ``size`` iterations by iteration number (iterations 20 k to
+    20 k + 19 for size 20), for the blocks the run has completed: ``[{"first", "last", "return"}, ...]``."""
+    blocks = {}
+    for k, h in enumerate(history):
+        i = int(h.get("iteration", k + 1))  # progress.csv numbers its rows from 1
+        blocks.setdefault(i // size, []).append((i, h["charts/episodic_return"]))
+    last = max((rows[-1][0] for rows in blocks.values()), default=-1)
+    return [{"first": rows[0][0], "last": rows[-1][0], "return": float(np.mean([r for _, r in rows]))}
+            for b, rows in sorted(blocks.items()) if (b + 1) * size - 1 <= last]
 
 
 def read_progress(path: Path) -> list[dict]:
@@ -147,8 +173,10 @@ def collect(study: Path) -> list[dict]:
         if not (run / "progress.csv").exists():
             continue
         history = read_progress(run / "progress.csv")
+        returns = [h["charts/episodic_return"] for h in history]
         entry = {"run": run.name, **RUN_NAME.match(run.name).groupdict(), "history": history,
-                 "plateau": plateau([h["charts/episodic_return"] for h in history]),
+                 "plateau": plateau(returns), "iterations_to_plateau": iterations_to_plateau(returns),
+                 "blocks": block_means(history),
                  "critic_head": _critic_head(run), "critic_explained_variance": float(np.mean(
                      [h.get("losses/explained_variance", np.nan) for h in history[-5:]]))}
         evaluation = run / "eval" / "evaluation.json"
@@ -350,6 +378,15 @@ def markdown(summary: dict, runs: list[dict], found: dict | None = None, chatter
         done = "yes" if p["plateaued"] else "no"
         lines.append(f"| {r['run']} | {p['iterations']} | {final:.2f} | {share} | {done} | {r['critic_head']} | "
                      f"{r['critic_explained_variance']:.2g} | {_evaluated(r)} |")
+    lines += ["", "Return by block of 20 iterations (mean over the block; the last five blocks each run has "
+              "completed), and how many more iterations would meet the plateau criterion if the return stayed "
+              "at its last-10 mean (a projection: a return that still rises pushes it back):", "",
+              "| run | last blocks of 20 iterations: mean return | iterations to the plateau if flat |",
+              "|---|---|---|"]
+    for r in runs:
+        blocks = ", ".join(f"{b['first']}–{b['last']}: {b['return']:.1f}" for b in r["blocks"][-5:]) or "–"
+        more = r["iterations_to_plateau"]
+        lines.append(f"| {r['run']} | {blocks} | {'–' if more is None else more} |")
     lines += ["", "Return at the iteration every seed of a policy has reached (mean over its last 10 iterations):",
               "", "| policy | seeds | iteration | return |", "|---|---|---|---|"]
     lines += [f"| {policy.upper()} | {len(row['seeds'])} | {row['matched_iteration']} | "
@@ -403,7 +440,9 @@ def main(argv=None) -> dict:
     summary = summarise(runs)
     found = invariance(args.study)
     chattering = chatter(args.study)
-    result = {"policies": summary, "invariance": found, "chatter": chattering}
+    result = {"runs": {r["run"]: {**r["plateau"], "iterations_to_plateau": r["iterations_to_plateau"],
+                                  "blocks": r["blocks"]} for r in runs},
+              "policies": summary, "invariance": found, "chatter": chattering}
     (args.study / "summary.json").write_text(json.dumps(result, indent=2, allow_nan=False))
     (args.study / "summary.md").write_text(markdown(summary, runs, found, chattering))
     learning_curves(runs, args.study / "learning_curves.png")

@@ -30,6 +30,26 @@ def test_the_plateau_criterion():
     assert plateau([1.0])["late_gain_share"] is None
 
 
+def test_the_flat_projection_is_the_fewest_flat_iterations_that_meet_the_criterion():
+    module = _summary_module()
+    rng = np.random.default_rng(1)
+    saturating = list(20 - 30 * np.exp(-np.arange(200) / 20) + rng.normal(0, 0.5, 200))
+    assert module.plateau(saturating)["plateaued"] and module.iterations_to_plateau(saturating) == 0
+    rising = list(np.linspace(-10, 20, 120))
+    k = module.iterations_to_plateau(rising)
+    flat = float(np.mean(rising[-10:]))
+    assert k > 0
+    assert module.plateau(rising + [flat] * k)["plateaued"]
+    assert not module.plateau(rising + [flat] * (k - 1))["plateaued"]
+    assert module.iterations_to_plateau(rising, limit=k - 1) is None  # bounded work
+
+
+def test_block_means_cover_the_completed_blocks_by_iteration_number():
+    history = [{"iteration": i, "charts/episodic_return": float(i)} for i in range(1, 46)]
+    blocks = _summary_module().block_means(history)
+    assert blocks == [{"first": 1, "last": 19, "return": 10.0}, {"first": 20, "last": 39, "return": 29.5}]
+
+
 def test_the_study_script_runs_every_step_in_smoke_mode(tmp_path):
     env = {**os.environ, "AFC": f"{sys.executable} -m agents.cli", "PYTHON": sys.executable, "STUDY": str(tmp_path),
            "JOBS": "2"}  # the runs two at a time, as on this machine's two cores

@@ -129,6 +129,12 @@ def markdown(table: dict, title: str) -> str:
     return "\n".join(lines)
 
 
+def drag_floor(env, scenario) -> float:
+    """The drag floor of the improvement factors: the scenario's ``reward.cd_min`` when set explicitly, else
+    the bank's symmetric drag at the same resolution (they differ only where the scenario file says why)."""
+    return env.reward_fn.cd_min if scenario.reward.kind == "relative_drag" else env.bank.symmetric_cd
+
+
 def evaluate(checkpoint, out_dir, t_end: float = 100.0, phase: int = 0, device="cpu", cache_dir=None,
              compile: bool = False, animation: bool = True) -> dict:
     """Greedy rollout of ``checkpoint`` beside the uncontrolled flow; writes the report into ``out_dir``.
@@ -139,9 +145,7 @@ def evaluate(checkpoint, out_dir, t_end: float = 100.0, phase: int = 0, device="
     policy, scenario, cfg = policy_from_checkpoint(ckpt, device=device)
     env = afc_graph.make_env(scenario, num_envs=2, device=device, cache_dir=cache_dir, compile=compile)
     res = rollout(env, policy, t_end, phase, frames=animation)
-    # The drag floor: the scenario's reward.cd_min when set explicitly, else the bank's symmetric drag
-    # at the same resolution (they differ only where the scenario file says why).
-    floor = env.reward_fn.cd_min if scenario.reward.kind == "relative_drag" else env.bank.symmetric_cd
+    floor = drag_floor(env, scenario)
     table = statistics_table(res, floor)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

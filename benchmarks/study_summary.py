@@ -127,6 +127,25 @@ def actuation_peak(run: Path, window=(50.0, 100.0)):
             "q_fast_share": power_share_above(f, psd["q"], SHEDDING_BAND)}
 
 
+def bias_steadiness(run: Path, window=(50.0, 100.0), running: float = 2.0, span: float = 10.0):
+    """How steady the jets' bias is over ``window``: the lowest and highest value of Q/Q_ref's running mean
+    over ``running`` t* and of its means over the consecutive ``span`` t* of the window, or None without an
+    evaluation that covers the window."""
+    path = run / "eval" / "series.npz"
+    if not path.exists():
+        return None
+    s = np.load(path)
+    t, q = s["t"], s["q"][0]
+    if len(t) < 2 or t[-1] < window[1] - 1.0:
+        return None
+    m = (t >= window[0]) & (t <= window[1])
+    k = max(1, int(round(running / float(t[1] - t[0]))))
+    mean = np.convolve(q[m], np.ones(k) / k, mode="valid")
+    spans = [float(q[(t >= a) & (t < a + span)].mean()) for a in np.arange(window[0], window[1] - 1e-9, span)]
+    return {"running_min": float(mean.min()), "running_max": float(mean.max()),
+            "span_min": min(spans), "span_max": max(spans)}
+
+
 def _peak(f: np.ndarray, psd: np.ndarray) -> float:
     """The frequency of the spectrum's highest peak (f > 0), refined between bins by a parabola through the
     logarithm of the power at the peak's bin and its two neighbours."""
@@ -185,6 +204,7 @@ def collect(study: Path) -> list[dict]:
             entry["evaluation"] = report["windows"]
             entry["evaluated_at"] = report.get("iterations")  # the checkpoint's iteration when evaluated
             entry["actuation"] = actuation_peak(run)
+            entry["bias"] = bias_steadiness(run)
         runs.append(entry)
     return runs
 
@@ -274,6 +294,11 @@ def invariance(study: Path) -> dict:
                 entry["drag_reduction_own_percent"] = _spread([r["drag_reduction_own_percent"] for r in rows])
                 entry["drag_reduction_target_percent"] = _spread([r["drag_reduction_target_percent"] for r in rows])
                 entry["reduction_kept"] = _spread([r["reduction_kept"] for r in rows])
+                entry["by_checkpoint"] = [
+                    {"run": Path(c).parent.name, "iteration": mine[0].get("iteration", "?"),
+                     **{k: _spread([r[k] for r in mine]) for k in
+                        ("drag_reduction_own_percent", "drag_reduction_target_percent", "reduction_kept")}}
+                    for c in entry["checkpoints"] for mine in [[r for r in rows if r["checkpoint"] == c]]]
             else:
                 entry["passed"] = sum(bool(r["passed"]) for r in rows)
                 entry["max_action_difference"] = float(max(r["max_action_difference"] for r in rows))
@@ -353,7 +378,20 @@ def _invariance_markdown(found: dict) -> list[str]:
                 lines.append(f"| {name.split('_', 1)[1]} | {policy.upper()} | {len(e['checkpoints'])} | "
                              f"{_fmt(e['drag_reduction_own_percent'])} | {_fmt(e['drag_reduction_target_percent'])} | "
                              f"{_fmt(e['reduction_kept'])} |")
+        lines += ["", "The same by checkpoint, [lowest, highest] over its start phases:", "",
+                  "| zero-shot transfer to | run | iteration | drag reduction % on its own layout | on the target "
+                  "layout | share of the reduction kept |", "|---|---|---|---|---|---|"]
+        for name, groups in layouts:
+            for e in groups.values():
+                for c in e["by_checkpoint"]:
+                    lines.append(f"| {name.split('_', 1)[1]} | {c['run']} | {c['iteration']} | "
+                                 f"{_range(c['drag_reduction_own_percent'])} | "
+                                 f"{_range(c['drag_reduction_target_percent'])} | {_range(c['reduction_kept'])} |")
     return lines
+
+
+def _range(s) -> str:
+    return f"{s['min']:.2f}–{s['max']:.2f}"
 
 
 def _fmt(s, scale=1.0, digits=2):
@@ -416,6 +454,17 @@ def markdown(summary: dict, runs: list[dict], found: dict | None = None, chatter
         lines += [f"- {k.upper()}: Q {_fmt(v['actuation_peak_st'], 1, 3)}, controlled shedding "
                   f"{_fmt(v['controlled_shedding_st'], 1, 3)}, uncontrolled {_fmt(v['shedding_st'], 1, 3)}; "
                   f"fast share {_fmt(v['q_fast_share'], 1, 3)}" for k, v in peaks]
+    steady = [r for r in runs if r.get("bias")]
+    if steady:
+        lines += ["", "The jets' bias over t* ∈ [50, 100]: ⟨Q/Q_ref⟩ and the range of its running mean over 2 t* "
+                  "and of its means over each 10 t*:", "",
+                  "| run | evaluated at iteration | ⟨Q/Q_ref⟩ | 2 t* running mean | 10 t* means |",
+                  "|---|---|---|---|---|"]
+        for r in steady:
+            b, mean_q = r["bias"], r["evaluation"]["t50-100"]["controlled"]["mean_q"]
+            lines.append(f"| {r['run']} | {_evaluated(r)} | {mean_q:+.4f} | "
+                         f"{b['running_min']:+.4f} to {b['running_max']:+.4f} | "
+                         f"{b['span_min']:+.4f} to {b['span_max']:+.4f} |")
     lines += _chatter_markdown(chattering or {})
     return "\n".join(lines) + "\n"
 
@@ -441,7 +490,7 @@ def main(argv=None) -> dict:
     found = invariance(args.study)
     chattering = chatter(args.study)
     result = {"runs": {r["run"]: {**r["plateau"], "iterations_to_plateau": r["iterations_to_plateau"],
-                                  "blocks": r["blocks"]} for r in runs},
+                                  "blocks": r["blocks"], "bias": r.get("bias")} for r in runs},
               "policies": summary, "invariance": found, "chatter": chattering}
     (args.study / "summary.json").write_text(json.dumps(result, indent=2, allow_nan=False))
     (args.study / "summary.md").write_text(markdown(summary, runs, found, chattering))

@@ -72,6 +72,9 @@ def test_the_study_script_runs_every_step_in_smoke_mode(tmp_path):
     assert set(result["invariance"]["reflect"]) == {"gcn", "egcn", "mlp"}
     assert result["invariance"]["reflect"]["egcn"]["passed"] == 1
     assert "| zero-shot transfer to |" in (tmp_path / "summary.md").read_text()
+    wake9 = result["invariance"]["layout_wake9"]["gcn"]["by_checkpoint"]
+    assert sorted(c["run"] for c in wake9) == ["gcn_s0", "gcn_s1", "gcn_s2"]  # each checkpoint over its phases
+    assert "| zero-shot transfer to | run | iteration |" in (tmp_path / "summary.md").read_text()
     chattering = result["chatter"]
     # one impulse response per geometry (the equivariant GCN's is centred), a closed loop per checkpoint
     assert [(r["scenario"], r["bulk_viscosity_ratio"]) for r in chattering["impulse"]] == [
@@ -161,6 +164,22 @@ def test_runs_under_one_label_are_compared_as_seeds_with_their_evaluations(tmp_p
     assert gcn["return_last5"] == {"mean": 10.5, "min": 7.0, "max": 14.0} and mlp["return_last5"] == 7.0
     assert gcn["t10-20"]["drag_reduction_percent"] == {"mean": 2.5, "min": 2.0, "max": 3.0}
     assert gcn["t50-100"]["r_D"] == {"mean": -0.5, "min": -0.5, "max": -0.5} and "t10-20" not in mlp
+
+
+def test_the_bias_steadiness_spans_the_running_and_the_10_t_means(tmp_path):
+    module = _summary_module()
+    t = np.arange(1, 33201) * 0.003  # an evaluation's sampling over t* in (0, 99.6]
+    q = np.where(t < 70.0, 0.02, 0.05)  # a bias that steps up once, at t* = 70
+    (tmp_path / "eval").mkdir()
+    np.savez(tmp_path / "eval" / "series.npz", t=t, cd=np.zeros((2, len(t))), cl=np.zeros((2, len(t))),
+             q=np.stack([q, np.zeros_like(q)]))
+    b = module.bias_steadiness(tmp_path)
+    # the 10 t* means: 0.02 over 50-60 and 60-70, 0.05 from 70 on; the 2 t* running mean passes between them
+    assert np.allclose([b["span_min"], b["span_max"], b["running_min"], b["running_max"]], [0.02, 0.05, 0.02, 0.05],
+                       rtol=0, atol=1e-12)
+    np.savez(tmp_path / "eval" / "series.npz", t=t[t < 20], cd=np.zeros((2, 0)), cl=np.zeros((2, 0)),
+             q=np.zeros((2, int((t < 20).sum()))))
+    assert module.bias_steadiness(tmp_path) is None  # a 20 t* evaluation does not cover [50, 100]
 
 
 def test_the_actuation_spectrum_finds_a_peak_between_its_bins(tmp_path):

@@ -1,5 +1,7 @@
 import importlib
+import importlib.util
 import os
+from pathlib import Path
 
 import pytest
 import torch
@@ -12,6 +14,18 @@ torch.set_num_threads(max(1, min(2, os.cpu_count() or 1)))
 TEST_BANK = {"warmup": 30.0, "stats_window": 10.0, "symmetric_time": 20.0}
 #: The env and training tests run on the fast grid (the scenarios' accurate grid costs 25 times more).
 FAST = FAST_GRID
+
+
+#: The benchmark scripts, which the tests import by path (they are scripts, not a package).
+BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
+
+
+def benchmark(name: str):
+    """The module of ``benchmarks/<name>.py``."""
+    spec = importlib.util.spec_from_file_location(name, BENCHMARKS / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
 def perturbed(flow, batch: int, seed: int = 0, strength: float = 0.01):

@@ -1,24 +1,16 @@
 """The chatter benchmark's measurements: Q's power above the shedding band, and the jets' acoustic ringing."""
 
-import importlib.util
-from pathlib import Path
-
 import numpy as np
 import pytest
 
 import afc_graph
 
-from .conftest import FAST, TEST_BANK
-
-BENCH = Path(__file__).resolve().parents[1] / "benchmarks" / "chatter.py"
+from .conftest import FAST, TEST_BANK, benchmark
 
 
 @pytest.fixture(scope="module")
 def chatter():
-    spec = importlib.util.spec_from_file_location("chatter", BENCH)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return benchmark("chatter")
 
 
 def test_fast_share_is_the_power_above_the_shedding_band(chatter):

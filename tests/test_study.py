@@ -1,6 +1,5 @@
 """The study script's smoke mode end to end, and its plateau criterion."""
 
-import importlib.util
 import json
 import os
 import subprocess
@@ -9,14 +8,13 @@ from pathlib import Path
 
 import numpy as np
 
+from .conftest import benchmark
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def _summary_module():
-    spec = importlib.util.spec_from_file_location("study_summary", ROOT / "benchmarks" / "study_summary.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return benchmark("study_summary")
 
 
 def test_the_plateau_criterion():

@@ -1,16 +1,10 @@
-import importlib.util
-from pathlib import Path
-
 import pytest
 
-BENCH = Path(__file__).resolve().parents[1] / "benchmarks" / "throughput_against.py"
+from .conftest import benchmark
 
 
 def _module():
-    spec = importlib.util.spec_from_file_location("throughput_against", BENCH)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return benchmark("throughput_against")
 
 
 def _row(side, resolution, cpu, wall, overrides=None):

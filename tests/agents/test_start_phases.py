@@ -1,24 +1,16 @@
 """The start-phase evaluation: the greedy closed loop of `afc-graph evaluate`, from each phase of the bank."""
 
-import importlib.util
-from pathlib import Path
-
 import pytest
 
 from agents.evaluate import evaluate
 from agents.ppo import PPOConfig, Trainer
 
-from ..conftest import FAST, TEST_BANK
-
-BENCH = Path(__file__).resolve().parents[2] / "benchmarks" / "start_phases.py"
+from ..conftest import BENCHMARKS, FAST, TEST_BANK, benchmark
 
 
 @pytest.fixture(scope="module")
 def start_phases():
-    spec = importlib.util.spec_from_file_location("start_phases", BENCH)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return benchmark("start_phases")
 
 
 def test_each_phase_runs_the_evaluation_of_that_phase(start_phases, tmp_path):
@@ -43,7 +35,7 @@ def test_each_phase_runs_the_evaluation_of_that_phase(start_phases, tmp_path):
 
 
 def test_bad_arguments_are_refused(start_phases, capsys):
-    some_file = str(BENCH)  # a file that exists, so that only the argument under test is wrong
+    some_file = str(BENCHMARKS / "start_phases.py")  # a file that exists, so that only the argument under test is wrong
     for argv, named in ((["x.pt"], "no such file"), ([some_file, "--t-end", "0"], "--t-end"),
                         ([some_file, "--t-end", "nan"], "--t-end"), ([some_file, "--t-end", "1e9"], "--t-end")):
         with pytest.raises(SystemExit):

@@ -98,6 +98,11 @@ def summarize(t: np.ndarray, drag: np.ndarray, lift: np.ndarray) -> dict:
     }
 
 
+def spread(values) -> dict:
+    """The mean and the lowest and highest of ``values``: how the study quotes a figure over seeds or phases."""
+    return {"mean": float(np.mean(values)), "min": float(np.min(values)), "max": float(np.max(values))}
+
+
 def improvement_factor(uncontrolled: float, controlled: float, symmetric: float) -> float:
     """``r_X = (<C_X>_nc - <C_X>_afc) / (<C_X>_nc - <C_X>_sym) - 1`` (docs/training.md)."""
     denom = uncontrolled - symmetric

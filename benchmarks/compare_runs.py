@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 from study_summary import read_progress
 
+from afc_graph.statistics import spread
 from agents.figures import training_curves
 
 #: (progress key, name, how it is reduced over the iterations)
@@ -35,9 +36,7 @@ EVALUATED = (("drag_reduction_percent", lambda w: w["drag_reduction_percent"]), 
 
 def _over_seeds(values: list[float]):
     """One seed's value, or the seeds' mean with their range."""
-    if len(values) == 1:
-        return values[0]
-    return {"mean": float(np.mean(values)), "min": float(np.min(values)), "max": float(np.max(values))}
+    return values[0] if len(values) == 1 else spread(values)
 
 
 def _reduce(history: list[dict], key: str, how: str, n: int) -> float:

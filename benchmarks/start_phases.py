@@ -19,18 +19,13 @@ import json
 import math
 from pathlib import Path
 
-import numpy as np
-
 import afc_graph
+from afc_graph.statistics import spread
 from agents.evaluate import drag_floor, rollout, statistics_table, strict_json
 from agents.ppo import load_checkpoint, policy_from_checkpoint
 
 #: The longest closed loop this runs, in t* (the bound keeps a typo from running for hours).
 MAX_T_END = 1000.0
-
-
-def _spread(values) -> dict:
-    return {"mean": float(np.mean(values)), "min": float(np.min(values)), "max": float(np.max(values))}
 
 
 def start_phases(checkpoint, t_end: float, phases=None, device="cpu", cache_dir=None, compile=True) -> dict:
@@ -53,9 +48,9 @@ def start_phases(checkpoint, t_end: float, phases=None, device="cpu", cache_dir=
                      "windows": {w: {"drag_reduction_percent": r["drag_reduction_percent"], "r_D": r["r_D"],
                                      "r_F": r["r_F"], "amp_cl": r["controlled"]["amp_cl"],
                                      "mean_q": r["controlled"]["mean_q"]} for w, r in windows.items()}})
-    over = {"mean_cd_controlled": _spread([r["mean_cd_controlled"] for r in rows])}
+    over = {"mean_cd_controlled": spread([r["mean_cd_controlled"] for r in rows])}
     for w in rows[0]["windows"]:
-        over[w] = {"drag_reduction_percent": _spread([r["windows"][w]["drag_reduction_percent"] for r in rows])}
+        over[w] = {"drag_reduction_percent": spread([r["windows"][w]["drag_reduction_percent"] for r in rows])}
     return {"checkpoint": str(checkpoint), "iterations": int(ckpt["iteration"]), "scenario": scenario.name,
             "t_end": t_end, "phases": rows, "over_phases": over}
 

@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 from scipy.signal import welch
 
-from afc_graph.statistics import SHEDDING_BAND, power_share_above
+from afc_graph.statistics import SHEDDING_BAND, power_share_above, spread
 from agents.ppo import LEGACY_CRITIC_HEAD
 
 #: Published results on the same benchmark, as their papers state them (drag reduction, r_D).
@@ -217,9 +217,7 @@ def _critic_head(run: Path) -> str:
 
 def _spread(values):
     v = [x for x in values if x is not None and np.isfinite(x)]
-    if not v:
-        return None
-    return {"mean": float(np.mean(v)), "min": float(np.min(v)), "max": float(np.max(v)), "n": len(v)}
+    return {**spread(v), "n": len(v)} if v else None
 
 
 def summarise(runs: list[dict]) -> dict:
@@ -291,20 +289,27 @@ def invariance(study: Path) -> dict:
                      # the checkpoints' iterations (rows written before the field existed have none)
                      "iterations": sorted({r["iteration"] for r in rows if "iteration" in r})}
             if name.startswith("layout_"):
-                entry["drag_reduction_own_percent"] = _spread([r["drag_reduction_own_percent"] for r in rows])
-                entry["drag_reduction_target_percent"] = _spread([r["drag_reduction_target_percent"] for r in rows])
-                entry["reduction_kept"] = _spread([r["reduction_kept"] for r in rows])
-                entry["by_checkpoint"] = [
-                    {"run": Path(c).parent.name, "iteration": mine[0].get("iteration", "?"),
-                     **{k: _spread([r[k] for r in mine]) for k in
-                        ("drag_reduction_own_percent", "drag_reduction_target_percent", "reduction_kept")}}
-                    for c in entry["checkpoints"] for mine in [[r for r in rows if r["checkpoint"] == c]]]
+                entry.update(_transfer_spread(rows))
+                entry["by_checkpoint"] = []
+                for checkpoint in entry["checkpoints"]:
+                    mine = [r for r in rows if r["checkpoint"] == checkpoint]
+                    entry["by_checkpoint"].append({"run": Path(checkpoint).parent.name,
+                                                   "iteration": mine[0].get("iteration", "?"),
+                                                   **_transfer_spread(mine)})
             else:
                 entry["passed"] = sum(bool(r["passed"]) for r in rows)
                 entry["max_action_difference"] = float(max(r["max_action_difference"] for r in rows))
                 entry["drag_change_percent"] = _spread([r["drag_change_percent"] for r in rows])
             out[name][policy] = entry
     return out
+
+
+#: The figures of a zero-shot transfer row that are summarised over seeds and start phases.
+TRANSFER = ("drag_reduction_own_percent", "drag_reduction_target_percent", "reduction_kept")
+
+
+def _transfer_spread(rows: list[dict]) -> dict:
+    return {k: _spread([r[k] for r in rows]) for k in TRANSFER}
 
 
 def chatter(study: Path) -> dict:

@@ -92,14 +92,22 @@ def read_progress(path: Path) -> list[dict]:
         return [{k: float(v) for k, v in row.items() if v not in ("", None)} for row in csv.DictReader(fh)]
 
 
+def _series(run: Path):
+    """The run's evaluated time series (``eval/series.npz``: t, q, cl, ...), or None before an evaluation."""
+    path = run / "eval" / "series.npz"
+    if not path.exists():
+        return None
+    with np.load(path) as found:
+        return {name: found[name] for name in found.files}
+
+
 def spectra(run: Path, window=(50.0, 100.0)):
     """Welch spectra over ``window`` of the controlled flow's Q/Q_ref and C_L and of the uncontrolled C_L:
     ``(frequencies f D / U_b, {"q": ..., "cl": ..., "cl_uncontrolled": ...})``, or None without a long
     enough evaluation."""
-    path = run / "eval" / "series.npz"
-    if not path.exists():
+    s = _series(run)
+    if s is None:
         return None
-    s = np.load(path)
     t = s["t"]
     m = (t >= window[0]) & (t <= window[1])
     if m.sum() < 64:
@@ -131,10 +139,9 @@ def bias_steadiness(run: Path, window=(50.0, 100.0), running: float = 2.0, span:
     """How steady the jets' bias is over ``window``: the lowest and highest value of Q/Q_ref's running mean
     over ``running`` t* and of its means over the consecutive ``span`` t* of the window, or None without an
     evaluation that covers the window."""
-    path = run / "eval" / "series.npz"
-    if not path.exists():
+    s = _series(run)
+    if s is None:
         return None
-    s = np.load(path)
     t, q = s["t"], s["q"][0]
     if len(t) < 2 or t[-1] < window[1] - 1.0:
         return None

@@ -13,12 +13,8 @@ from .conftest import benchmark
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _summary_module():
-    return benchmark("study_summary")
-
-
 def test_the_plateau_criterion():
-    plateau = _summary_module().plateau
+    plateau = benchmark("study_summary").plateau
     rng = np.random.default_rng(0)
     rising = np.linspace(-10, 20, 200) + rng.normal(0, 0.5, 200)
     saturating = 20 - 30 * np.exp(-np.arange(200) / 20) + rng.normal(0, 0.5, 200)
@@ -29,7 +25,7 @@ def test_the_plateau_criterion():
 
 
 def test_the_flat_projection_is_the_fewest_flat_iterations_that_meet_the_criterion():
-    module = _summary_module()
+    module = benchmark("study_summary")
     rng = np.random.default_rng(1)
     saturating = list(20 - 30 * np.exp(-np.arange(200) / 20) + rng.normal(0, 0.5, 200))
     assert module.plateau(saturating)["plateaued"] and module.iterations_to_plateau(saturating) == 0
@@ -44,7 +40,7 @@ def test_the_flat_projection_is_the_fewest_flat_iterations_that_meet_the_criteri
 
 def test_block_means_cover_the_completed_blocks_by_iteration_number():
     history = [{"iteration": i, "charts/episodic_return": float(i)} for i in range(1, 46)]
-    blocks = _summary_module().block_means(history)
+    blocks = benchmark("study_summary").block_means(history)
     assert blocks == [{"first": 1, "last": 19, "return": 10.0}, {"first": 20, "last": 39, "return": 29.5}]
 
 
@@ -131,7 +127,7 @@ def _fake_run(study: Path, name: str, returns, evaluated_at=None):
 
 
 def test_seeds_at_different_iterations_are_compared_where_all_have_reached(tmp_path):
-    module = _summary_module()
+    module = benchmark("study_summary")
     _fake_run(tmp_path, "gcn_s0", np.arange(30.0), evaluated_at=25)  # trained on after its evaluation
     _fake_run(tmp_path, "gcn_s1", np.arange(12.0) * 2, evaluated_at=12)
     runs = module.collect(tmp_path)
@@ -165,7 +161,7 @@ def test_runs_under_one_label_are_compared_as_seeds_with_their_evaluations(tmp_p
 
 
 def test_the_bias_steadiness_spans_the_running_and_the_10_t_means(tmp_path):
-    module = _summary_module()
+    module = benchmark("study_summary")
     t = np.arange(1, 33201) * 0.003  # an evaluation's sampling over t* in (0, 99.6]
     q = np.where(t < 70.0, 0.02, 0.05)  # a bias that steps up once, at t* = 70
     (tmp_path / "eval").mkdir()
@@ -181,7 +177,7 @@ def test_the_bias_steadiness_spans_the_running_and_the_10_t_means(tmp_path):
 
 
 def test_the_actuation_spectrum_finds_a_peak_between_its_bins(tmp_path):
-    module = _summary_module()
+    module = benchmark("study_summary")
     t = np.arange(1, 33201) * 0.003  # an evaluation's sampling over t* in (0, 99.6]
     # Q: the wake's frequency plus a chatter at the control rate that holds most of its power
     q = np.stack([0.01 * np.sin(2 * np.pi * 0.307 * t) + 0.015 * np.sin(2 * np.pi * 2.0 * t), np.zeros_like(t)])

@@ -13,7 +13,8 @@ checkpoint it was made from (marked stale in the run table when training went on
 
 Plateau criterion: a run has plateaued when its return, smoothed over a window of 10% of its iterations,
 gained less than 2% of the run's total gain over the last 20% of the iterations (and the run has at least
-50 iterations); ``iterations_to_plateau`` projects how far a run still is from it. The actuation's
+50 iterations); ``iterations_to_plateau`` projects how far a run still is from it, and ``plateau_meetings``
+lists every stretch of iterations after which it was met (a run may meet it and climb again). The actuation's
 spectrum is the Welch estimate of Q(t) over t* in [50, 100]; its peak is quoted as a Strouhal number
 f D / U_b beside the uncontrolled lift's.
 
@@ -73,6 +74,25 @@ def iterations_to_plateau(returns, share: float = 0.02, span: int = 10, limit: i
     flat = float(np.mean(r[-span:]))
     limit = 4 * max(len(r), MIN_ITERATIONS) if limit is None else limit
     return next((k for k in range(limit + 1) if plateau(r + [flat] * k, share)["plateaued"]), None)
+
+
+def plateau_meetings(returns, share: float = 0.02) -> list[tuple[int, int]]:
+    """The stretches ``(first, last)`` of iterations after which the run met the plateau criterion, every
+    prefix of its returns checked: a run that meets it once may climb again, so where it stopped says less
+    than when it first met it."""
+    r = [float(x) for x in returns]
+    out = []
+    for n in range(MIN_ITERATIONS, len(r) + 1):
+        if plateau(r[:n], share)["plateaued"]:
+            if out and out[-1][1] == n - 1:
+                out[-1] = (out[-1][0], n)
+            else:
+                out.append((n, n))
+    return out
+
+
+def _stretches(pairs) -> str:
+    return ", ".join(f"{a}" if a == b else f"{a}–{b}" for a, b in pairs) or "–"
 
 
 def block_means(history: list[dict], size: int = 20) -> list[dict]:
@@ -202,6 +222,7 @@ def collect(study: Path) -> list[dict]:
         returns = [h["charts/episodic_return"] for h in history]
         entry = {"run": run.name, **RUN_NAME.match(run.name).groupdict(), "history": history,
                  "plateau": plateau(returns), "iterations_to_plateau": iterations_to_plateau(returns),
+                 "plateau_meetings": plateau_meetings(returns),
                  "blocks": block_means(history),
                  "critic_head": _critic_head(run), "critic_explained_variance": float(np.mean(
                      [h.get("losses/explained_variance", np.nan) for h in history[-5:]]))}
@@ -419,14 +440,16 @@ def markdown(summary: dict, runs: list[dict], found: dict | None = None, chatter
     (``found``, from :func:`invariance`), the published results, the actuation's spectral peaks and the
     chatter measurements (``chattering``, from :func:`chatter`)."""
     lines = ["# Training study", "", "Mean over seeds, [lowest, highest] seed in brackets.", "",
-             "| run | iterations | final return (last 10) | late gain / total gain | plateaued | critic | "
-             "critic's explained variance (last 5) | evaluated at iteration |", "|---|---|---|---|---|---|---|---|"]
+             "| run | iterations | final return (last 10) | late gain / total gain | plateaued | "
+             "criterion met after iterations | critic | critic's explained variance (last 5) | "
+             "evaluated at iteration |", "|---|---|---|---|---|---|---|---|---|"]
     for r in runs:
         p = r["plateau"]
         share = "–" if p["late_gain_share"] is None else f"{p['late_gain_share']:.1%}"
         final = _return_at(r["history"], p["iterations"])
         done = "yes" if p["plateaued"] else "no"
-        lines.append(f"| {r['run']} | {p['iterations']} | {final:.2f} | {share} | {done} | {r['critic_head']} | "
+        lines.append(f"| {r['run']} | {p['iterations']} | {final:.2f} | {share} | {done} | "
+                     f"{_stretches(r['plateau_meetings'])} | {r['critic_head']} | "
                      f"{r['critic_explained_variance']:.2g} | {_evaluated(r)} |")
     lines += ["", "Return by block of 20 iterations (mean over the block; the last five blocks each run has "
               "completed), and how many more iterations would meet the plateau criterion if the return stayed "
@@ -502,6 +525,7 @@ def main(argv=None) -> dict:
     found = invariance(args.study)
     chattering = chatter(args.study)
     result = {"runs": {r["run"]: {**r["plateau"], "iterations_to_plateau": r["iterations_to_plateau"],
+                                  "plateau_meetings": r["plateau_meetings"],
                                   "blocks": r["blocks"], "bias": r.get("bias")} for r in runs},
               "policies": summary, "invariance": found, "chatter": chattering}
     (args.study / "summary.json").write_text(json.dumps(result, indent=2, allow_nan=False))

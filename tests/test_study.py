@@ -38,6 +38,19 @@ def test_the_flat_projection_is_the_fewest_flat_iterations_that_meet_the_criteri
     assert module.iterations_to_plateau(rising, limit=k - 1) is None  # bounded work
 
 
+def test_plateau_meetings_list_every_stretch_after_which_the_criterion_held():
+    module = benchmark("study_summary")
+    rng = np.random.default_rng(2)
+    first = 20 - 30 * np.exp(-np.arange(150) / 15) + rng.normal(0, 0.3, 150)  # saturates...
+    returns = list(first) + list(first[-1] + np.linspace(0, 30, 100))  # ...then climbs again
+    meetings = module.plateau_meetings(returns)
+    met = [n for n in range(1, len(returns) + 1) if module.plateau(returns[:n])["plateaued"]]
+    assert meetings and [n for a, b in meetings for n in range(a, b + 1)] == met
+    assert all(b < c - 1 for (_, b), (c, _) in zip(meetings, meetings[1:]))  # stretches are maximal
+    assert meetings[-1][1] < 150 + 20 and not module.plateau(returns)["plateaued"]  # met, then climbed again
+    assert module.plateau_meetings(list(np.linspace(0, 10, 120))) == []
+
+
 def test_block_means_cover_the_completed_blocks_by_iteration_number():
     history = [{"iteration": i, "charts/episodic_return": float(i)} for i in range(1, 46)]
     blocks = benchmark("study_summary").block_means(history)

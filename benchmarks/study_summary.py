@@ -12,11 +12,12 @@ is compared at the iteration all its seeds have reached, and each evaluation nam
 checkpoint it was made from (marked stale in the run table when training went on after it).
 
 Plateau criterion: a run has plateaued when its return, smoothed over a window of 10% of its iterations,
-gained less than 2% of the run's total gain over the last 20% of the iterations (and the run has at least
-50 iterations); ``iterations_to_plateau`` projects how far a run still is from it, and ``plateau_meetings``
-lists every stretch of iterations after which it was met (a run may meet it and climb again). The actuation's
-spectrum is the Welch estimate of Q(t) over t* in [50, 100]; its peak is quoted as a Strouhal number
-f D / U_b beside the uncontrolled lift's.
+gained less than 2% of the run's total gain over the last 20% of the iterations, its mean over the last 10
+iterations lies within 2% of that total gain of the smoothed return (so that a sudden fall, a collapse,
+is not taken for a plateau), and the run has at least 50 iterations; ``iterations_to_plateau`` projects
+how far a run still is from it, and ``plateau_meetings`` lists every stretch of iterations after which it
+was met (a run may meet it and climb again). The actuation's spectrum is the Welch estimate of Q(t) over
+t* in [50, 100]; its peak is quoted as a Strouhal number f D / U_b beside the uncontrolled lift's.
 
     python benchmarks/study_summary.py docs/experiments/study
 """
@@ -47,20 +48,23 @@ RUN_NAME = re.compile(r"^(?P<policy>[a-z]+)_s(?P<seed>\d+)$")
 MIN_ITERATIONS = 50
 
 
-def plateau(returns, share: float = 0.02) -> dict:
-    """The plateau check of the module docstring on one run's returns per iteration."""
+def plateau(returns, share: float = 0.02, span: int = 10) -> dict:
+    """The plateau check of the module docstring on one run's returns per iteration. ``recent_offset_share``
+    is the mean over the last ``span`` iterations less the smoothed return, as a share of the total gain:
+    a fall of a few iterations barely moves a smoothed return over hundreds, so a collapse shows only here."""
     r = np.asarray(returns, dtype=float)
     n = len(r)
     if n < 2:
-        return {"iterations": n, "plateaued": False, "late_gain_share": None}
+        return {"iterations": n, "plateaued": False, "late_gain_share": None, "recent_offset_share": None}
     w = max(1, n // 10)
     smooth = np.convolve(r, np.ones(w) / w, mode="valid")  # smooth[i]: mean of r[i : i + w]
     total = smooth[-1] - smooth[0]
     start = max(0, len(smooth) - 1 - int(round(0.2 * n)))
     late = smooth[-1] - smooth[start]
     ratio = None if total == 0 else float(late / abs(total))
-    return {"iterations": n, "late_gain_share": ratio,
-            "plateaued": bool(n >= MIN_ITERATIONS and ratio is not None and ratio < share)}
+    offset = None if total == 0 else float((r[-span:].mean() - smooth[-1]) / abs(total))
+    met = n >= MIN_ITERATIONS and ratio is not None and ratio < share and abs(offset) <= share
+    return {"iterations": n, "late_gain_share": ratio, "recent_offset_share": offset, "plateaued": bool(met)}
 
 
 def iterations_to_plateau(returns, share: float = 0.02, span: int = 10, limit: int | None = None) -> int | None:

@@ -24,6 +24,20 @@ def test_the_plateau_criterion():
     assert plateau([1.0])["late_gain_share"] is None
 
 
+def test_a_collapse_is_not_taken_for_a_plateau():
+    plateau = benchmark("study_summary").plateau
+    rng = np.random.default_rng(3)
+    saturating = list(20 - 30 * np.exp(-np.arange(600) / 60) + rng.normal(0, 0.5, 600))
+    collapsed = saturating + [10.0, -5.0]  # two iterations fall by a third and a half of the total gain
+    assert plateau(saturating)["plateaued"]
+    found = plateau(collapsed)
+    assert found["late_gain_share"] < 0.02  # a fall is no late gain: the smoothed return alone cannot tell
+    assert found["recent_offset_share"] < -0.02 and not found["plateaued"]
+    level = float(np.mean(saturating[-60:]))
+    assert not plateau(collapsed + [level] * 10)["plateaued"]  # back at its level, the fall still in the smoothing
+    assert plateau(collapsed + [level] * 80)["plateaued"]  # and a plateau again once the fall has left it
+
+
 def test_the_flat_projection_is_the_fewest_flat_iterations_that_meet_the_criterion():
     module = benchmark("study_summary")
     rng = np.random.default_rng(1)

@@ -12,9 +12,10 @@ is compared at the iteration all its seeds have reached, and each evaluation nam
 checkpoint it was made from (marked stale in the run table when training went on after it).
 
 Plateau criterion: a run has plateaued when its return, smoothed over a window of 10% of its iterations,
-gained less than 2% of the run's total gain over the last 20% of the iterations, its mean over the last 10
-iterations lies within 2% of that total gain of the smoothed return (so that a sudden fall, a collapse,
-is not taken for a plateau), and the run has at least 50 iterations; ``iterations_to_plateau`` projects
+changed by less than 2% of the run's total gain over the last 20% of the iterations, up or down (a run
+that loses ground is falling, not flat), its mean over the last 10 iterations lies within 2% of that total
+gain of the smoothed return (so that a sudden fall, a collapse, is not taken for a plateau either before
+the smoothing catches up with it), and the run has at least 50 iterations; ``iterations_to_plateau`` projects
 how far a run still is from it, and ``plateau_meetings`` lists every stretch of iterations after which it
 was met (a run may meet it and climb again). The actuation's spectrum is the Welch estimate of Q(t) over
 t* in [50, 100]; its peak is quoted as a Strouhal number f D / U_b beside the uncontrolled lift's.
@@ -63,7 +64,7 @@ def plateau(returns, share: float = 0.02, span: int = 10) -> dict:
     late = smooth[-1] - smooth[start]
     ratio = None if total == 0 else float(late / abs(total))
     offset = None if total == 0 else float((r[-span:].mean() - smooth[-1]) / abs(total))
-    met = n >= MIN_ITERATIONS and ratio is not None and ratio < share and abs(offset) <= share
+    met = n >= MIN_ITERATIONS and ratio is not None and abs(ratio) < share and abs(offset) <= share
     return {"iterations": n, "late_gain_share": ratio, "recent_offset_share": offset, "plateaued": bool(met)}
 
 

@@ -38,6 +38,22 @@ def test_a_collapse_is_not_taken_for_a_plateau():
     assert plateau(collapsed + [level] * 80)["plateaued"]  # and a plateau again once the fall has left it
 
 
+def test_a_run_that_loses_ground_is_falling_not_flat():
+    plateau = benchmark("study_summary").plateau
+    rng = np.random.default_rng(4)
+    saturating = list(20 - 30 * np.exp(-np.arange(600) / 60) + rng.normal(0, 0.5, 600))
+    sinking = saturating + list(19.5 - np.arange(150) * 0.006 + rng.normal(0, 0.5, 150))  # a slow, steady loss
+    found = plateau(sinking)
+    assert found["late_gain_share"] < -0.02 and abs(found["recent_offset_share"]) <= 0.02
+    assert not found["plateaued"]
+    # collapsed to about 12 and flat there long enough for the smoothing to catch up: the fall is still
+    # inside the last 20% of the iterations, so the run is not flat over them
+    lower = saturating + list(12 + rng.normal(0, 0.5, 110))
+    found = plateau(lower)
+    assert abs(found["recent_offset_share"]) <= 0.02 and found["late_gain_share"] < -0.02
+    assert not found["plateaued"]
+
+
 def test_the_flat_projection_is_the_fewest_flat_iterations_that_meet_the_criterion():
     module = benchmark("study_summary")
     rng = np.random.default_rng(1)

@@ -13,11 +13,16 @@ from .conftest import benchmark
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def _saturating(rng, n: int, tau: float) -> list[float]:
+    """A learning curve that saturates at 20 with time constant ``tau`` iterations, with noise."""
+    return list(20 - 30 * np.exp(-np.arange(n) / tau) + rng.normal(0, 0.5, n))
+
+
 def test_the_plateau_criterion():
     plateau = benchmark("study_summary").plateau
     rng = np.random.default_rng(0)
     rising = np.linspace(-10, 20, 200) + rng.normal(0, 0.5, 200)
-    saturating = 20 - 30 * np.exp(-np.arange(200) / 20) + rng.normal(0, 0.5, 200)
+    saturating = _saturating(rng, 200, 20)
     assert not plateau(rising)["plateaued"]  # still gaining: about 20% of its gain in the last 20%
     assert plateau(saturating)["plateaued"] and abs(plateau(saturating)["late_gain_share"]) < 0.02
     assert not plateau(saturating[:40])["plateaued"]  # too short to call
@@ -27,7 +32,7 @@ def test_the_plateau_criterion():
 def test_a_collapse_is_not_taken_for_a_plateau():
     plateau = benchmark("study_summary").plateau
     rng = np.random.default_rng(3)
-    saturating = list(20 - 30 * np.exp(-np.arange(600) / 60) + rng.normal(0, 0.5, 600))
+    saturating = _saturating(rng, 600, 60)
     collapsed = saturating + [10.0, -5.0]  # two iterations fall by a third and a half of the total gain
     assert plateau(saturating)["plateaued"]
     found = plateau(collapsed)
@@ -41,7 +46,7 @@ def test_a_collapse_is_not_taken_for_a_plateau():
 def test_a_run_that_loses_ground_is_falling_not_flat():
     plateau = benchmark("study_summary").plateau
     rng = np.random.default_rng(4)
-    saturating = list(20 - 30 * np.exp(-np.arange(600) / 60) + rng.normal(0, 0.5, 600))
+    saturating = _saturating(rng, 600, 60)
     sinking = saturating + list(19.5 - np.arange(150) * 0.006 + rng.normal(0, 0.5, 150))  # a slow, steady loss
     found = plateau(sinking)
     assert found["late_gain_share"] < -0.02 and abs(found["recent_offset_share"]) <= 0.02
@@ -57,7 +62,7 @@ def test_a_run_that_loses_ground_is_falling_not_flat():
 def test_the_flat_projection_is_the_fewest_flat_iterations_that_meet_the_criterion():
     module = benchmark("study_summary")
     rng = np.random.default_rng(1)
-    saturating = list(20 - 30 * np.exp(-np.arange(200) / 20) + rng.normal(0, 0.5, 200))
+    saturating = _saturating(rng, 200, 20)
     assert module.plateau(saturating)["plateaued"] and module.iterations_to_plateau(saturating) == 0
     rising = list(np.linspace(-10, 20, 120))
     k = module.iterations_to_plateau(rising)
